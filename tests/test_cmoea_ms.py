@@ -151,14 +151,57 @@ def test_environmental_selection_matches_platemo(case):
     np.testing.assert_array_equal(np.sort(np.asarray(got)), want)
 
 
-def test_lexmin_row_equals_sorted_rows():
+def np_truncate(D, keep, n_keep):
+    """PlatEMO ``Truncation`` on a given distance matrix (diagonal inf), loop for loop."""
+    keep = keep.copy()
+    while keep.sum() > n_keep:
+        remain = np.flatnonzero(keep)
+        T = np.sort(D[np.ix_(remain, remain)], axis=1)
+        keep[remain[np.lexsort(T.T[::-1])[0]]] = False  # sortrows is stable: first on ties
+    return keep
+
+
+def _truncation_cases():
     rng = np.random.default_rng(5)
-    D = np.round(rng.random((12, 12)), 1).astype(np.float32)  # many ties
-    D[2] = D[7]
-    cand = rng.random(12) < 0.8
-    cand[[2, 7]] = True
-    ref = np.flatnonzero(cand)[np.lexsort(np.sort(D[cand], axis=1).T[::-1])[0]]
-    assert int(cm._lexmin_row(jnp.asarray(D), jnp.asarray(cand))) == ref
+    t = rng.random(40)
+    yield "front", np.stack([t, 1 - t], 1)
+    F = rng.random((40, 2))
+    F[20:] = F[:20]  # every member duplicated
+    yield "pairs", F
+    F = rng.random((40, 2))
+    F[5:25] = F[3]  # one point 21 times
+    yield "cluster", F
+    yield "identical", np.ones((40, 2))
+    yield "grid", np.round(rng.random((40, 2)) * 4) / 4 + 0.25  # many exact distance ties
+    F = rng.random((40, 3))
+    F[::4] *= 2.0  # same direction, other length: cosine distance 0
+    F[7] = 0.0  # a zero vector: distance 1 to everyone
+    yield "3-D", F
+
+
+@pytest.mark.parametrize("name,F", list(_truncation_cases()), ids=lambda v: v if isinstance(v, str) else "")
+def test_truncation_matches_sortrows(name, F):
+    F = jnp.asarray(F, jnp.float32)
+    D = np.asarray(cm.cosine_distance(F), np.float64)
+    np.fill_diagonal(D, np.inf)
+    keep = np.random.default_rng(1).random(F.shape[0]) < 0.9
+    for n_keep in (5, 17, int(keep.sum()) - 1, int(keep.sum()) + 3):
+        got = np.asarray(cm.truncation(F, jnp.asarray(keep), n_keep))
+        np.testing.assert_array_equal(got, np_truncate(D, keep, n_keep), err_msg=f"{name}, keep {n_keep}")
+
+
+def test_truncation_under_vmap_with_a_lane_of_duplicates():
+    """vmapped lanes stay independent when one lane is all duplicates (the case that used to
+    make every lane walk every column), and that lane deletes the first member each time."""
+    rng = np.random.default_rng(2)
+    F = rng.random((4, 60, 2)).astype(np.float32)
+    F[0] = F[0, :1]
+    keep = jnp.ones((4, 60), bool)
+    got = jax.jit(jax.vmap(lambda f, k: cm.truncation(f, k, 30)))(jnp.asarray(F), keep)
+    assert np.asarray(got).sum(axis=1).tolist() == [30] * 4
+    assert np.flatnonzero(np.asarray(got[0])).tolist() == list(range(30, 60))  # first on ties
+    np.testing.assert_allclose(np.asarray(cm.cosine_distance(jnp.asarray(F[1]))),
+                               cdist(F[1], F[1], "cosine"), atol=1e-6)
 
 
 # --- whole runs -------------------------------------------------------------------------------

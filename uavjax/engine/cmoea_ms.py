@@ -52,6 +52,7 @@ import jax.numpy as jnp
 
 from uavjax.engine import operators
 from uavjax.engine.core import Algorithm, Population, Problem, concat, take
+from uavjax.engine.order import kth_smallest
 
 
 class CMOEAMSState(NamedTuple):
@@ -92,16 +93,26 @@ def shift_density(F: jax.Array) -> jax.Array:
     sq = jnp.sum(diff * diff, axis=-1)
     d = jnp.sqrt(jnp.where(sq > 0, sq, 1.0)) * (sq > 0)  # finite gradient at 0
     k = math.floor(math.sqrt(n))  # 0-based: the (floor(sqrt(N)) + 1)-th smallest, self first
-    dk = jnp.sort(d, axis=1)[:, k]
+    dk = kth_smallest(d, k)
     return 1.0 / (dk + 2.0)
 
 
-def cosine_distance(A: jax.Array) -> jax.Array:
-    """``1 - cos(a_i, a_j)`` for all pairs (``1`` where a vector is zero)."""
+def _unit_rows(A: jax.Array) -> jax.Array:
     norm = jnp.sqrt(jnp.sum(A * A, axis=1))
-    ok = norm > 0
-    An = A / jnp.where(ok, norm, 1.0)[:, None]
-    dist = 1.0 - An @ An.T
+    return A / jnp.where(norm > 0, norm, 1.0)[:, None]
+
+
+def cosine_distance(A: jax.Array, unit: jax.Array | None = None) -> jax.Array:
+    """``1 - cos(a_i, a_j)`` for all pairs (``1`` where a vector is zero).
+
+    Computed elementwise rather than as a matrix product, so that the result is exactly
+    symmetric and members with the same unit vector get bitwise identical rows (the
+    truncation's tie rule relies on it); the objective count is small, so this costs no more
+    than the product. ``unit``: the rows of ``A`` scaled to unit length, if already computed.
+    """
+    An = _unit_rows(A) if unit is None else unit
+    ok = jnp.any(An != 0, axis=1)
+    dist = 1.0 - jnp.sum(An[:, None, :] * An[None, :, :], axis=-1)
     return jnp.where(ok[:, None] & ok[None, :], dist, 1.0)
 
 
@@ -126,55 +137,86 @@ def spea2_fitness(obj: jax.Array, cv: jax.Array | None = None) -> jax.Array:
     R = domf.T @ S  # R_i = sum_j dom[j, i] S_j
     dist = jnp.where(jnp.eye(n, dtype=bool), jnp.inf, cosine_distance(obj))
     k = max(math.floor(math.sqrt(n)) - 1, 0)
-    Dk = jnp.sort(dist, axis=1)[:, k]
+    Dk = kth_smallest(dist, k)
     return R + 1.0 / (Dk + 2.0)
 
 
-def _lexmin_row(D: jax.Array, cand: jax.Array) -> jax.Array:
-    """Row of ``D`` whose ascending sort is lexicographically smallest among ``cand``.
+def truncation(F: jax.Array, keep: jax.Array, n_keep: int, width: int = 16) -> jax.Array:
+    """SPEA2 truncation of PlatEMO's CMOEA-MS ``EnvironmentalSelection``.
 
-    Equivalent to sorting every row and comparing column by column (first index on a full
-    tie, as MATLAB's ``sortrows``), but generates the sorted columns one at a time, each
-    with one ``O(n^2)`` pass (the next larger value and its multiplicity), and stops as soon
-    as one candidate is left: usually after one or two columns.
+    Deletes members from ``keep`` one at a time until ``n_keep`` remain, each time the one
+    whose ascending cosine distances to the other remaining members are lexicographically
+    smallest (the first such member on a full tie, as MATLAB's stable ``sortrows``). Returns
+    the new mask (unchanged if it has ``<= n_keep`` members).
+
+    Exact, without sorting anything: the first column of the comparison (every member's
+    nearest remaining distance) is one masked minimum; only the members tied on it (usually
+    the two ends of the closest pair) are compared further, ``width`` rows at a time, one
+    column per pass (the next larger distance and its multiplicity, as in
+    :func:`_lexmin_rows`), and a pass ends as soon as one row is left or the rows left have
+    the same unit vector (their rows are then identical, so the first wins). Under ``vmap``
+    each loop runs as long as its longest lane, which is why the duplicates a converged
+    population is full of must end the comparison at once rather than after every column.
     """
-    n, C = D.shape
+    n = F.shape[0]
+    unit = _unit_rows(F)
+    D = jnp.where(jnp.eye(n, dtype=bool), jnp.inf, cosine_distance(F, unit))
+    n_del = jnp.maximum(jnp.sum(keep, dtype=jnp.int32) - n_keep, 0)
+
+    def victim(alive):
+        Da = jnp.where(alive[None, :], D, jnp.inf)
+        first = jnp.where(alive, jnp.min(Da, axis=1), jnp.inf)
+        cand = alive & (first == jnp.min(first))
+
+        def round_(c):  # the incumbent (lowest index) against the next width - 1 candidates
+            inc, rest = c
+            new = jnp.nonzero(rest, size=width - 1, fill_value=n)[0]
+            idx = jnp.concatenate([inc[None], new])
+            ok = idx < n
+            idx = jnp.minimum(idx, n - 1)
+            win = _lexmin_rows(Da[idx], ok, unit[idx])
+            return idx[win], rest & ~jnp.zeros((n,), bool).at[new].set(True, mode="drop")
+
+        f = jnp.argmax(cand)
+        inc, _ = jax.lax.while_loop(lambda c: jnp.any(c[1]), round_, (f, cand.at[f].set(False)))
+        return inc
+
+    def delete(c):
+        k, alive = c
+        return k + 1, alive.at[victim(alive)].set(False)
+
+    _, keep = jax.lax.while_loop(lambda c: c[0] < n_del, delete, (jnp.int32(0), keep))
+    return keep
+
+
+def _lexmin_rows(R: jax.Array, cand: jax.Array, unit: jax.Array) -> jax.Array:
+    """Index of the row of ``R`` ``(W, n)`` whose ascending sort is lexicographically
+    smallest among ``cand`` (the first on a full tie, as MATLAB's ``sortrows``).
+
+    Generates the sorted columns one at a time, each with one ``O(W n)`` pass (the next
+    larger value and its multiplicity), and stops when one candidate is left or the
+    candidates left share a row of ``unit`` (``(W, M)``), which makes their rows identical.
+    """
+    W, C = R.shape
 
     def cond(c):
         col, cand, _, _ = c
-        return (col < C) & (jnp.sum(cand) > 1)
+        same = jnp.all(jnp.where(cand[:, None], unit == unit[jnp.argmax(cand)], True))
+        return (col < C) & (jnp.sum(cand) > 1) & ~same
 
     def body(c):
         col, cand, v, left = c
         fresh = left == 0
-        nxt = jnp.min(jnp.where(D > v[:, None], D, jnp.inf), axis=1)
-        cnt = jnp.sum(D == nxt[:, None], axis=1, dtype=jnp.int32)
+        nxt = jnp.min(jnp.where(R > v[:, None], R, jnp.inf), axis=1)
+        cnt = jnp.sum(R == nxt[:, None], axis=1, dtype=jnp.int32)
         v = jnp.where(fresh, nxt, v)
         left = jnp.where(fresh, cnt - 1, left - 1)
         best = jnp.min(jnp.where(cand, v, jnp.inf))
         return col + 1, cand & (v == best), v, left
 
-    init = (jnp.int32(0), cand, jnp.full((n,), -jnp.inf, D.dtype), jnp.zeros((n,), jnp.int32))
+    init = (jnp.int32(0), cand, jnp.full((W,), -jnp.inf, R.dtype), jnp.zeros((W,), jnp.int32))
     _, cand, _, _ = jax.lax.while_loop(cond, body, init)
     return jnp.argmax(cand)
-
-
-def truncation(F: jax.Array, keep: jax.Array, n_keep: int) -> jax.Array:
-    """SPEA2 truncation of PlatEMO's CMOEA-MS ``EnvironmentalSelection``.
-
-    Deletes members from ``keep`` one at a time until ``n_keep`` remain, each time the one
-    whose ascending cosine distances to the other remaining members are lexicographically
-    smallest. Returns the new mask (unchanged if it has ``<= n_keep`` members).
-    """
-    n = F.shape[0]
-    dist = jnp.where(jnp.eye(n, dtype=bool), jnp.inf, cosine_distance(F))
-    n_del = jnp.sum(keep, dtype=jnp.int32) - n_keep
-
-    def body(k, keep):
-        victim = _lexmin_row(jnp.where(keep[None, :], dist, jnp.inf), keep)
-        return jnp.where((k < n_del) & (jnp.arange(n) == victim), False, keep)
-
-    return jax.lax.fori_loop(0, n - n_keep, body, keep)
 
 
 def environmental_selection(fitness: jax.Array, F: jax.Array, n_keep: int) -> jax.Array:

@@ -19,6 +19,8 @@ from __future__ import annotations
 import jax
 import jax.numpy as jnp
 
+from uavjax.engine.order import smallest_indices
+
 
 def _bounds(lower, upper, d: int) -> tuple[jax.Array, jax.Array]:
     lo = jnp.broadcast_to(jnp.asarray(lower, jnp.float32), (d,))
@@ -263,4 +265,4 @@ def random_indices(
     u = jax.random.uniform(key, (n, N))
     if exclude is not None:
         u = jnp.where(jnp.arange(N)[None, :] == exclude[:, None], 2.0, u)
-    return jnp.argsort(u, axis=1)[:, :k].astype(jnp.int32)
+    return smallest_indices(u, k)
