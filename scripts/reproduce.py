@@ -136,7 +136,14 @@ def run_config(cfg: dict[str, str], runs: int, generations: int, pop_size: int, 
     (the JSON last: its presence marks the configuration done). Returns the summary."""
     from uavjax.algorithms.uav import UAVProblem
     from uavjax.api import optimize
-    from uavjax.run import Progress, analyse, atomic_write_json, atomic_write_npz, hv_stats
+    from uavjax.run import (
+        Progress,
+        analyse,
+        atomic_write_json,
+        atomic_write_npz,
+        git_commit,
+        hv_stats,
+    )
 
     t_wall = time.perf_counter()
     scen = _scenario(cfg)
@@ -169,6 +176,7 @@ def run_config(cfg: dict[str, str], runs: int, generations: int, pop_size: int, 
         "switch_generation": (_switch_generation(res.history["push"])
                               if "push" in res.history else None),
         "timings": {"compile_s": res.compile_time, "run_s": res.run_time, "analyse_s": analyse_s},
+        "git_commit": git_commit(), "xla_flags": os.environ.get("XLA_FLAGS", ""),
     }
     hist = {f"history_{k}": np.asarray(res.history[k])
             for k in ("hv", "feasible_ratio", "epsilon", "push", "stage") if k in res.history}
@@ -208,8 +216,31 @@ def _line(i: int, n: int, s: dict[str, Any], note: str = "") -> str:
             f"  run {t['run_s']:6.1f} s  wall {t['wall_s']:6.1f} s{note}")
 
 
-def run_all(cfgs: list[dict[str, str]], args: argparse.Namespace) -> dict[str, dict[str, Any]]:
-    """Every configuration, skipping those already done when ``--resume``."""
+#: Seconds per generation of 30 runs, measured on scenario 3 on one core of the 2-core machine
+#: (2026-12-12): the workers take the longest configurations first, so that they finish
+#: together. Only the order depends on these numbers.
+COST_PER_GENERATION = {"ansga3-pps": 0.18, "pps": 0.25, "ansga3-pm": 0.23, "nsga2-pm": 0.18,
+                       "ms-pm": 0.20, "ansga3-pps-de": 0.11, "ansga3-pps-knee": 0.12}
+SAFE_COST_FACTOR = 1.65  # ANSGA-III-PPS: 0.30 s under the safe model
+FIG9_KEY = config_key("intended", "scenario2", BASE, "paper")
+
+
+def _cost(cfg: dict[str, str]) -> float:
+    return COST_PER_GENERATION.get(cfg["algorithm"], 0.2) * (
+        SAFE_COST_FACTOR if cfg["model"] == "safe" else 1.0)
+
+
+def _figure9_job(summary: dict[str, Any], out: str) -> dict[str, Any]:
+    d = _npz(out, summary["key"])
+    return figure9_snapshots(summary, None if d is None else d.get("history_hv"))
+
+
+def run_all(cfgs: list[dict[str, str]], args: argparse.Namespace,
+            want_fig9: bool = False) -> tuple[dict[str, dict[str, Any]], Any]:
+    """Every configuration, skipping those already done when ``--resume``; with several
+    workers, the longest first, and Figure 9's replay (when ``want_fig9``) as one more job as
+    soon as its configuration is done. Returns the summaries and the replay's result (a
+    future's result, or ``None`` when it is left to the caller)."""
     done: dict[str, dict[str, Any]] = {}
     todo = []
     for cfg in cfgs:
@@ -231,19 +262,31 @@ def run_all(cfgs: list[dict[str, str]], args: argparse.Namespace) -> dict[str, d
             done[cfg["key"]] = s
             k += 1
             print(_line(k, n, s), flush=True)
-        return done
+        return done, None
     import concurrent.futures as cf
     import multiprocessing as mp
 
+    # Figure 9's configuration first (its replay then overlaps the rest), then by cost.
+    todo.sort(key=lambda c: (c["key"] != FIG9_KEY or not want_fig9, -_cost(c)))
+    fig9 = None
     with cf.ProcessPoolExecutor(max_workers=args.jobs, mp_context=mp.get_context("spawn"),
                                 initializer=_worker_init) as pool:
         futs = {pool.submit(run_config, cfg, *params): cfg for cfg in todo}
+        if want_fig9 and FIG9_KEY in done:
+            fig9 = pool.submit(_figure9_job, done[FIG9_KEY], args.out)
         for fut in cf.as_completed(futs):
             s = fut.result()
             done[s["key"]] = s
             k += 1
             print(_line(k, n, s), flush=True)
-    return done
+            if want_fig9 and s["key"] == FIG9_KEY:
+                fig9 = pool.submit(_figure9_job, s, args.out)
+        if fig9 is not None:
+            t9 = time.perf_counter()
+            fig9 = fig9.result()
+            print(f"figure 9 replay: done ({time.perf_counter() - t9:.1f} s waited for it), "
+                  f"matches the sweep: {fig9['replay_matches_sweep']}", flush=True)
+    return done, fig9
 
 
 # --------------------------------------------------------------------------- statistics, tables
@@ -915,6 +958,10 @@ def _parse(argv: list[str] | None) -> argparse.Namespace:
     p.add_argument("--jobs", type=int, default=2,
                    help="worker processes, one configuration each (default 2: one per core)")
     p.add_argument("--resume", action="store_true", help="skip configurations already in OUT/runs/")
+    p.add_argument("--fast-compile", choices=("auto", "on", "off"), default="auto",
+                   help="compile with XLA's optimisation level 0 (about half the compile time, "
+                        "4-5x the run time); auto: on when runs x generations <= "
+                        f"{FAST_COMPILE_MAX} (a smoke run, where compiling is most of the time)")
     p.add_argument("--no-figures", action="store_true")
     p.add_argument("--quiet", action="store_true", help="no progress bar")
     a = p.parse_args(argv)
@@ -937,6 +984,11 @@ def _parse(argv: list[str] | None) -> argparse.Namespace:
 #: machine under load: single-threaded 0.25 s per generation of 30 runs vs 0.38 s with XLA's
 #: thread pool, and two single-threaded workers 1.2x the throughput of one.
 XLA_FLAGS = "--xla_cpu_multi_thread_eigen=false intra_op_parallelism_threads=1"
+#: ``--fast-compile auto`` switches XLA's backend optimisation level to 0 up to this many
+#: run-generations per configuration. Measured on ANSGA-III-PPS, 30 runs: compile 9.6 s
+#: against 18.3 s, run 0.82 s against 0.18 s per generation.
+FAST_COMPILE_MAX = 2000
+FAST_COMPILE_FLAG = "--xla_backend_optimization_level=0"
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -944,8 +996,13 @@ def main(argv: list[str] | None = None) -> int:
     if "jax" in sys.modules:
         print("warning: jax already imported; XLA flags not applied", file=sys.stderr)
     old = os.environ.get("XLA_FLAGS", "")
-    if XLA_FLAGS not in old:
-        os.environ["XLA_FLAGS"] = (old + " " + XLA_FLAGS).strip()
+    flags = XLA_FLAGS
+    if args.fast_compile == "on" or (args.fast_compile == "auto"
+                                     and args.runs * args.generations <= FAST_COMPILE_MAX):
+        flags += " " + FAST_COMPILE_FLAG
+    missing = [f for f in flags.split() if f not in old.split()]
+    if missing:
+        os.environ["XLA_FLAGS"] = " ".join([*old.split(), *missing])
     t0 = time.perf_counter()
     started = time.strftime("%Y-%m-%dT%H:%M:%S%z")
     load0 = os.getloadavg()
@@ -953,7 +1010,8 @@ def main(argv: list[str] | None = None) -> int:
     cfgs = configurations(args.only, args.readings)
     print(f"{len(cfgs)} configurations, {args.runs} runs x {args.generations} generations each, "
           f"{args.jobs} worker(s)", flush=True)
-    summaries = run_all(cfgs, args)
+    want_fig9 = not args.no_figures and any(c["key"] == FIG9_KEY for c in cfgs)
+    summaries, fig9 = run_all(cfgs, args, want_fig9)
     summaries = {c["key"]: summaries[c["key"]] for c in cfgs}
 
     from uavjax.run import atomic_write_bytes, git_commit, machine, versions
@@ -970,11 +1028,10 @@ def main(argv: list[str] | None = None) -> int:
     }
     rows = build_rows(summaries, args.only, args.readings)
 
-    fig9 = None
     files: list[str] = []
     if not args.no_figures:
-        k9 = config_key("intended", "scenario2", BASE, "paper")
-        if k9 in summaries:
+        k9 = FIG9_KEY
+        if k9 in summaries and fig9 is None:
             t9 = time.perf_counter()
             d = _npz(args.out, k9)
             fig9 = figure9_snapshots(summaries[k9], None if d is None else d.get("history_hv"))
