@@ -266,26 +266,40 @@ def run_all(cfgs: list[dict[str, str]], args: argparse.Namespace,
     import concurrent.futures as cf
     import multiprocessing as mp
 
-    # Figure 9's configuration first (its replay then overlaps the rest), then by cost.
+    # Figure 9's configuration first, then by cost. At most `jobs` tasks are in flight, so that
+    # Figure 9's replay, queued as soon as its configuration is done, runs next rather than
+    # after everything submitted before it.
     todo.sort(key=lambda c: (c["key"] != FIG9_KEY or not want_fig9, -_cost(c)))
+    queue: list[tuple[Any, ...]] = [(run_config, cfg, *params) for cfg in todo]
+    if want_fig9 and FIG9_KEY in done:
+        queue.insert(0, (_figure9_job, done[FIG9_KEY], args.out))
     fig9 = None
     with cf.ProcessPoolExecutor(max_workers=args.jobs, mp_context=mp.get_context("spawn"),
                                 initializer=_worker_init) as pool:
-        futs = {pool.submit(run_config, cfg, *params): cfg for cfg in todo}
-        if want_fig9 and FIG9_KEY in done:
-            fig9 = pool.submit(_figure9_job, done[FIG9_KEY], args.out)
-        for fut in cf.as_completed(futs):
-            s = fut.result()
-            done[s["key"]] = s
-            k += 1
-            print(_line(k, n, s), flush=True)
-            if want_fig9 and s["key"] == FIG9_KEY:
-                fig9 = pool.submit(_figure9_job, s, args.out)
-        if fig9 is not None:
-            t9 = time.perf_counter()
-            fig9 = fig9.result()
-            print(f"figure 9 replay: done ({time.perf_counter() - t9:.1f} s waited for it), "
-                  f"matches the sweep: {fig9['replay_matches_sweep']}", flush=True)
+        running: dict[Any, str] = {}
+
+        def feed():
+            while queue and len(running) < args.jobs:
+                fn, *fargs = queue.pop(0)
+                running[pool.submit(fn, *fargs)] = fn.__name__
+
+        feed()
+        while running:
+            finished, _ = cf.wait(running, return_when=cf.FIRST_COMPLETED)
+            for fut in finished:
+                kind = running.pop(fut)
+                if kind == _figure9_job.__name__:
+                    fig9 = fut.result()
+                    print(f"figure 9 replay done, matches the sweep: "
+                          f"{fig9['replay_matches_sweep']}", flush=True)
+                    continue
+                s = fut.result()
+                done[s["key"]] = s
+                k += 1
+                print(_line(k, n, s), flush=True)
+                if want_fig9 and s["key"] == FIG9_KEY:
+                    queue.insert(0, (_figure9_job, s, args.out))
+            feed()
     return done, fig9
 
 
@@ -700,6 +714,31 @@ def _rank_text(order: list[str], rows: dict[str, dict[str, Any]], key: str) -> s
     return " > ".join(parts)
 
 
+CONSTRAINTS = ("g1 turn angle", "g2 climb angle", "g3 terrain", "g4 segment length",
+               "g5 no-fly")
+
+
+def _violations_text(row: dict[str, Any], out: str) -> str:
+    """Measured: the share of the median-HV run's final members violating each constraint
+    (re-evaluated from ``runs/<key>.npz``)."""
+    import jax
+    import jax.numpy as jnp
+
+    from uavjax.algorithms.uav import UAVProblem
+
+    key = config_key(row["reading"], row["scenario"], row["algorithm"], row["constraint_model"])
+    d = _npz(out, key)
+    if d is None:
+        return ""
+    cfg = {"reading": row["reading"], "scenario": row["scenario"], "model": row["constraint_model"]}
+    g = np.asarray(jax.jit(UAVProblem(_scenario(cfg)).evaluate)(
+        jnp.asarray(d["median_decisions"])).g)
+    share = (g > 0).mean(axis=0)
+    parts = [f"{name} {100 * v:.0f} %" for name, v in zip(CONSTRAINTS, share, strict=True) if v > 0]
+    return ("Measured: of the final members of its median-HV run, the share violating each "
+            "constraint is " + (", ".join(parts) if parts else "none") + ".")
+
+
 def make_report(rows: list[dict[str, Any]], summaries: dict[str, dict[str, Any]],
                 prov: dict[str, Any], fig9: dict[str, Any] | None, files: list[str]) -> str:
     out = io.StringIO()
@@ -797,10 +836,9 @@ def make_report(rows: list[dict[str, Any]], summaries: dict[str, dict[str, Any]]
             why = ("Under the literal g3 it is feasible in "
                    f"{lit} runs, so the terrain-clearance constraint as the text states it is what "
                    "blocks it; the paper's runs did not enforce it (see the hypothesis)"
-                   if lit else "It fails under the literal g3 too, so the difference lies in "
-                   "the algorithm's implementation or budget, not in g3")
+                   if lit else "It fails under the literal g3 too, so g3 is not what blocks it")
             disagreements.append(f"{sc}: {NAMES[a]} never ends feasible in our runs, in the "
-                                 f"paper at least once. {why}.")
+                                 f"paper at least once. {why}. {_violations_text(ri, prov['out'])}")
     w("\n")
 
     # HV levels and the hypothesis.
@@ -854,10 +892,31 @@ def make_report(rows: list[dict[str, Any]], summaries: dict[str, dict[str, Any]]
           f"bound); mean distance to the paper's means {_f(diffs['literal-g3'])} vs "
           f"{_f(diffs['intended'])} under the intended reading: the literal reading is "
           f"{'closer to' if closer else 'not closer to'} the published numbers.\n")
-        verdict = ("supported: the published HV levels are out of reach under the stated "
-                   "constraint and within reach when g3 does not bind" if (closer and above)
-                   else "not supported by these runs: the literal reading does not bring the "
-                   "HV levels closer to the paper's")
+        over = [a for a in (*PAPER_ALGORITHMS, *ABLATIONS)
+                if any(r["hv_max_any_run"] > bound for (sc, b), r in rl.items() if b == a)]
+        w("- Per algorithm, mean HV intended -> literal (scenarios 1 / 2 / 3): " + "; ".join(
+            f"{NAMES[a]} " + " / ".join(
+                f"{_f(ri[(sc, a)]['hv_mean'], 3)} -> {_f(rl[(sc, a)]['hv_mean'], 3)}"
+                for sc in SCENARIOS if (sc, a) in ri and (sc, a) in rl)
+            for a in PAPER_ALGORITHMS) + ".\n")
+        w(f"- Algorithms with a run above the bound under the literal reading: "
+          f"{', '.join(NAMES[a] for a in over) or 'none'}.\n")
+        if closer and above and BASE not in over:
+            verdict = (
+                "partly supported. The bound holds under the intended reading and the published "
+                "values lie above it; under the literal reading runs do exceed it and the rows "
+                f"move closer to the paper, but only for {', '.join(NAMES[a] for a in over)}. "
+                "ANSGA-III-PPS and the other algorithms that use our preference-point mutation "
+                "hardly move, because that mutation's altitude rule (a departure, "
+                "docs/paper-notes.md) puts every mutated waypoint h_min above the terrain along "
+                "its segments whatever g3 says, so for them this test cannot tell the readings "
+                "apart; with Formula 16's printed altitude no run was feasible at all")
+        elif closer and above:
+            verdict = ("supported: the published HV levels are out of reach under the stated "
+                       "constraint and within reach when g3 does not bind")
+        else:
+            verdict = ("not supported by these runs: the literal reading does not bring the "
+                       "HV levels closer to the paper's")
         w(f"- Hypothesis: {verdict}.\n")
     w("\n")
 
@@ -902,6 +961,20 @@ def make_report(rows: list[dict[str, Any]], summaries: dict[str, dict[str, Any]]
             w(f"- {sc} ({rd}): {_rank_text(order, rr, 'hv_mean')} "
               f"(paper: {_rank_text(porder, pr, 'hv_mean')}); successful runs "
               + ", ".join(f"{NAMES[a]} {rr[a]['feasible_runs']}" for a in rr) + "\n")
+            if rd == "intended":
+                for a in ABLATIONS:
+                    r, pub = rr.get(a), paper.HV.get((sc, a))
+                    if r is None or pub is None or (r["hv_mean"] is not None
+                                                    and r["hv_mean"] >= pub[1] - 0.1):
+                        continue
+                    disagreements.append(
+                        f"{sc}, Table 7: {NAMES[a]} is far below the paper (mean HV "
+                        f"{_f(r['hv_mean'])} vs {pub[1]:.4f}, {r['feasible_runs']}/{r['runs']} "
+                        "runs feasible). " + _violations_text(r, prov["out"]) + " The ablations "
+                        "replace the preference-point mutation, whose Formula 17 midpoint is "
+                        "what straightens turns, and share neither of the two departures that "
+                        "made it reach feasibility; the paper's DE settings beyond F and P_l "
+                        "are not given.")
             if rd == "intended" and order[0] != porder[0] and rr[order[0]]["hv_mean"] is not None:
                 disagreements.append(
                     f"{sc}, Table 7: {NAMES[order[0]]} beats the preference-point mutation. Most "
@@ -934,8 +1007,20 @@ def make_report(rows: list[dict[str, Any]], summaries: dict[str, dict[str, Any]]
         for k in tot:
             tot[k] += s["timings"][k]
     w(f"{len(summaries)} configurations; summed per configuration: compile {tot['compile_s']:.0f} s, "
-      f"run {tot['run_s']:.0f} s, wall {tot['wall_s']:.0f} s; whole command {prov['wall_time_s']:.0f} s "
-      f"with {prov['jobs']} worker(s).\n\n")
+      f"run {tot['run_s']:.0f} s, wall {tot['wall_s']:.0f} s.\n\n")
+    sw = prov.get("sweep")
+    if prov.get("configurations_reused"):
+        w(f"This invocation reused {prov['configurations_reused']} configurations (`--resume`) "
+          f"and took {prov['wall_time_s']:.0f} s. ")
+        if sw:
+            w(f"The invocation that ran them, `{sw['command']}` at commit `{sw['git_commit']}` "
+              f"(started {sw['started']}, {sw['jobs']} workers), took {sw['wall_time_s']:.0f} s, "
+              "tables and figures included.")
+        w(f" The configurations record commit(s) {', '.join(prov['configuration_commits'])}."
+          "\n\n")
+    else:
+        w(f"The whole command took {prov['wall_time_s']:.0f} s with {prov['jobs']} worker(s), "
+          "tables and figures included.\n\n")
     w("## Figures\n\n")
     for f in files:
         w(f"- `{os.path.relpath(f, prov['out'])}`\n")
@@ -1011,10 +1096,25 @@ def main(argv: list[str] | None = None) -> int:
     print(f"{len(cfgs)} configurations, {args.runs} runs x {args.generations} generations each, "
           f"{args.jobs} worker(s)", flush=True)
     want_fig9 = not args.no_figures and any(c["key"] == FIG9_KEY for c in cfgs)
+    n_reused = sum(1 for c in cfgs if args.resume and _load_done(
+        c, args.out, args.runs, args.generations, args.pop_size, args.seed) is not None)
     summaries, fig9 = run_all(cfgs, args, want_fig9)
     summaries = {c["key"]: summaries[c["key"]] for c in cfgs}
 
-    from uavjax.run import atomic_write_bytes, git_commit, machine, versions
+    from uavjax.run import atomic_write_bytes, atomic_write_json, git_commit, machine, versions
+
+    # The record of the invocation that ran the configurations: this one, unless it only
+    # reused them (``--resume``), in which case the earlier provenance's record carries over.
+    sweep = None
+    if n_reused == len(cfgs):
+        try:
+            with open(os.path.join(args.out, "provenance.json")) as fh:
+                prev = json.load(fh)
+            sweep = prev.get("sweep") or {k: prev.get(k) for k in (
+                "command", "started", "wall_time_s", "git_commit", "git_uncommitted_changes",
+                "jobs", "xla_flags", "load_average_start", "load_average_end")}
+        except (OSError, ValueError):
+            sweep = None
 
     prov = {
         "command": "python scripts/reproduce.py " + " ".join(shlex.quote(a) for a in (
@@ -1025,6 +1125,8 @@ def main(argv: list[str] | None = None) -> int:
         "git_uncommitted_changes": _git_dirty(), "xla_flags": os.environ.get("XLA_FLAGS", ""),
         "machine": {**machine(), "python_build": platform.python_implementation()},
         "started": started, "load_average_start": [round(x, 2) for x in load0],
+        "configurations_reused": n_reused, "sweep": sweep,
+        "configuration_commits": sorted({s.get("git_commit") or "?" for s in summaries.values()}),
     }
     rows = build_rows(summaries, args.only, args.readings)
 
@@ -1046,8 +1148,6 @@ def main(argv: list[str] | None = None) -> int:
     atomic_write_bytes(os.path.join(args.out, "tables.csv"), tables_csv(rows).encode())
     atomic_write_bytes(os.path.join(args.out, "REPORT.md"),
                        make_report(rows, summaries, prov, fig9, files).encode())
-    from uavjax.run import atomic_write_json
-
     atomic_write_json(os.path.join(args.out, "provenance.json"), prov)
     print(f"wrote {args.out}/ (tables.md, tables.csv, REPORT.md, figures/) in "
           f"{prov['wall_time_s']:.0f} s", flush=True)
