@@ -31,6 +31,7 @@ from __future__ import annotations
 
 import argparse
 import csv
+import functools
 import io
 import json
 import math
@@ -269,7 +270,17 @@ def run_all(cfgs: list[dict[str, str]], args: argparse.Namespace,
     # Figure 9's configuration first, then by cost. At most `jobs` tasks are in flight, so that
     # Figure 9's replay, queued as soon as its configuration is done, runs next rather than
     # after everything submitted before it.
-    todo.sort(key=lambda c: (c["key"] != FIG9_KEY or not want_fig9, -_cost(c)))
+    # Within that: one configuration of every compiled program first (the scenario is data,
+    # so a program serves the three scenarios), so that no two workers compile the same one
+    # at once and the later configurations load it from the cache.
+    todo.sort(key=lambda c: -_cost(c))
+    firsts, seen = [], set()
+    for c in todo:
+        if (c["reading"], c["algorithm"], c["model"]) not in seen:
+            seen.add((c["reading"], c["algorithm"], c["model"]))
+            firsts.append(c["key"])
+    todo.sort(key=lambda c: (c["key"] != FIG9_KEY or not want_fig9, c["key"] not in firsts,
+                             -_cost(c)))
     queue: list[tuple[Any, ...]] = [(run_config, cfg, *params) for cfg in todo]
     if want_fig9 and FIG9_KEY in done:
         queue.insert(0, (_figure9_job, done[FIG9_KEY], args.out))
@@ -718,20 +729,26 @@ CONSTRAINTS = ("g1 turn angle", "g2 climb angle", "g3 terrain", "g4 segment leng
                "g5 no-fly")
 
 
+@functools.cache
+def _evaluator(reading: str, scenario: str, model: str):
+    import jax
+
+    from uavjax.algorithms.uav import UAVProblem
+
+    cfg = {"reading": reading, "scenario": scenario, "model": model}
+    return jax.jit(UAVProblem(_scenario(cfg)).evaluate)
+
+
 def _violations_text(row: dict[str, Any], out: str) -> str:
     """Measured: the share of the median-HV run's final members violating each constraint
     (re-evaluated from ``runs/<key>.npz``)."""
-    import jax
     import jax.numpy as jnp
-
-    from uavjax.algorithms.uav import UAVProblem
 
     key = config_key(row["reading"], row["scenario"], row["algorithm"], row["constraint_model"])
     d = _npz(out, key)
     if d is None:
         return ""
-    cfg = {"reading": row["reading"], "scenario": row["scenario"], "model": row["constraint_model"]}
-    g = np.asarray(jax.jit(UAVProblem(_scenario(cfg)).evaluate)(
+    g = np.asarray(_evaluator(row["reading"], row["scenario"], row["constraint_model"])(
         jnp.asarray(d["median_decisions"])).g)
     share = (g > 0).mean(axis=0)
     parts = [f"{name} {100 * v:.0f} %" for name, v in zip(CONSTRAINTS, share, strict=True) if v > 0]
