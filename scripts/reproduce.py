@@ -927,7 +927,8 @@ def make_report(rows: list[dict[str, Any]], summaries: dict[str, dict[str, Any]]
                 "hardly move, because that mutation's altitude rule (a departure, "
                 "docs/paper-notes.md) puts every mutated waypoint h_min above the terrain along "
                 "its segments whatever g3 says, so for them this test cannot tell the readings "
-                "apart; with Formula 16's printed altitude no run was feasible at all")
+                "apart (with Formula 16's printed altitude instead, none of 4 scenario-2 runs "
+                "measured ended feasible, docs/paper-notes.md)")
         elif closer and above:
             verdict = ("supported: the published HV levels are out of reach under the stated "
                        "constraint and within reach when g3 does not bind")
@@ -1032,7 +1033,9 @@ def make_report(rows: list[dict[str, Any]], summaries: dict[str, dict[str, Any]]
         if sw:
             w(f"The invocation that ran them, `{sw['command']}` at commit `{sw['git_commit']}` "
               f"(started {sw['started']}, {sw['jobs']} workers), took {sw['wall_time_s']:.0f} s, "
-              "tables and figures included.")
+              "tables and figures included."
+              + (" Its record marks uncommitted changes to uavjax/ or scripts/, checked when it "
+                 "ended, not when it started." if sw.get("git_uncommitted_changes") else ""))
         w(f" The configurations record commit(s) {', '.join(prov['configuration_commits'])}."
           "\n\n")
     else:

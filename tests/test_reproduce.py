@@ -2,8 +2,9 @@
 the rank-sum columns, the figures and the report's provenance.
 
 One subprocess runs a small reproduction of Table 5 (the five algorithms on scenario 2, the
-intended reading; module fixture): the whole 44-configuration small run takes about 4
-minutes here, most of it compiling, which the suite's ten-minute budget cannot hold. The
+intended reading; module fixture): the whole 44-configuration small run took 223-313 s in
+three measurements on this 2-core machine, most of it compiling 16 programs, which the
+suite's ten-minute budget cannot hold beside the rest. The
 checks read its files and recompute what can be recomputed from the per-configuration JSON
 (statistics, rank-sum p-values) independently of the script's own table code.
 """
