@@ -398,7 +398,11 @@ def tables_markdown(rows: list[dict[str, Any]], prov: dict[str, Any]) -> str:
     w = out.write
     w("# Reproduction of Shen et al. 2021, Tables 4-7\n\n")
     w(f"{prov['runs']} runs x {prov['generations']} generations, population {prov['pop_size']}, "
-      f"seed {prov['seed']}; command `{prov['command']}`, commit `{prov['git_commit']}`.\n\n")
+      f"seed {prov['seed']}; command `{prov['command']}`, commit `{prov['git_commit']}`"
+      + (f"; the configurations were run by commit(s) "
+         f"{', '.join('`' + c + '`' for c in prov['configuration_commits'])} "
+         f"(`--resume` reused {prov['configurations_reused']}, see REPORT.md)"
+         if prov.get("configurations_reused") else "") + ".\n\n")
     w("HV: PlatEMO's normalised hypervolume (reference (3.5, 3.5)) of each run's final feasible "
       "first front; best / mean / worst / std over the runs that ended feasible, N/A when none "
       "did (as the paper). Each cell is ours, the paper's in parentheses ('-': not in the paper). "
