@@ -1159,8 +1159,7 @@ def main(argv: list[str] | None = None) -> int:
         k9 = FIG9_KEY
         if k9 in summaries and fig9 is None:
             t9 = time.perf_counter()
-            d = _npz(args.out, k9)
-            fig9 = figure9_snapshots(summaries[k9], None if d is None else d.get("history_hv"))
+            fig9 = _figure9_job(summaries[k9], args.out)
             print(f"figure 9 replay: {time.perf_counter() - t9:.1f} s, matches the sweep: "
                   f"{fig9['replay_matches_sweep']}", flush=True)
         t_fig = time.perf_counter()
