@@ -88,22 +88,26 @@ def config_key(reading: str, scenario: str, algorithm: str, model: str) -> str:
     return f"{reading}__{scenario}__{algorithm}__{model}"
 
 
-def configurations(only: list[str] | None, readings: list[str]) -> list[dict[str, str]]:
-    """The distinct configurations the selected tables need, in table order."""
-    spec = tables_spec()
-    seen, out = set(), []
-    for name, t in spec.items():
+def selected_rows(only: list[str] | None, readings: list[str]):
+    """``(table, reading, scenario, algorithm, model)`` of every row of the selected tables
+    under the selected readings, in table order."""
+    for name, t in tables_spec().items():
         if only and name not in only:
             continue
         for reading in t["readings"]:
-            if reading not in readings:
-                continue
-            for s, a, m in t["rows"]:
-                k = config_key(reading, s, a, m)
-                if k not in seen:
-                    seen.add(k)
-                    out.append({"key": k, "reading": reading, "scenario": s, "algorithm": a,
-                                "model": m})
+            if reading in readings:
+                for s, a, m in t["rows"]:
+                    yield name, reading, s, a, m
+
+
+def configurations(only: list[str] | None, readings: list[str]) -> list[dict[str, str]]:
+    """The distinct configurations the selected tables need, in table order."""
+    seen, out = set(), []
+    for _, reading, s, a, m in selected_rows(only, readings):
+        k = config_key(reading, s, a, m)
+        if k not in seen:
+            seen.add(k)
+            out.append({"key": k, "reading": reading, "scenario": s, "algorithm": a, "model": m})
     return out
 
 
@@ -338,41 +342,35 @@ def ranksum(a: list[float], b: list[float]) -> tuple[float | None, str]:
 def build_rows(summaries: dict[str, dict[str, Any]], only: list[str] | None,
                readings: list[str]) -> list[dict[str, Any]]:
     rows = []
-    for tname, t in tables_spec().items():
-        if only and tname not in only:
+    for tname, reading, s, a, m in selected_rows(only, readings):
+        summ = summaries.get(config_key(reading, s, a, m))
+        if summ is None:
             continue
-        for reading in t["readings"]:
-            if reading not in readings:
-                continue
-            for s, a, m in t["rows"]:
-                summ = summaries.get(config_key(reading, s, a, m))
-                if summ is None:
-                    continue
-                base = summaries.get(config_key(reading, s, BASE, m))
-                p, mark = (None, "")
-                if a != BASE and base is not None:
-                    p, mark = ranksum(base["hv"], summ["hv"])
-                st = summ["hv_stats"]
-                pub = paper.HV.get((s, a)) if m == "paper" else None
-                ran_in_paper = m == "paper" and (s, a) in paper.HV
-                rows.append({
-                    "reading": reading, "table": tname, "scenario": s, "algorithm": a,
-                    "constraint_model": m, "runs": summ["runs"],
-                    "generations": summ["generations"],
-                    "feasible_runs": summ["feasible_runs"],
-                    "hv_best": st["best"], "hv_mean": st["mean"], "hv_worst": st["worst"],
-                    "hv_std": st["std"], "hv_max_any_run": summ["max_hv"],
-                    "paper_feasible": paper.paper_feasible(s, a) if m == "paper" else "",
-                    "paper_best": pub[0] if pub else None, "paper_mean": pub[1] if pub else None,
-                    "paper_worst": pub[2] if pub else None, "paper_std": pub[3] if pub else None,
-                    "paper_na": bool(ran_in_paper and pub is None),
-                    "knees_certified": summ["certified_knees"],
-                    "front_members": summ["front_members"],
-                    "front_certified": summ["front_certified"],
-                    "front_certified_share": summ["front_certified_share"],
-                    "ranksum_p_vs_ansga3_pps": p, "ranksum_marker": mark,
-                    "wall_s": summ["timings"]["wall_s"],
-                })
+        base = summaries.get(config_key(reading, s, BASE, m))
+        p, mark = (None, "")
+        if a != BASE and base is not None:
+            p, mark = ranksum(base["hv"], summ["hv"])
+        st = summ["hv_stats"]
+        pub = paper.HV.get((s, a)) if m == "paper" else None
+        ran_in_paper = m == "paper" and (s, a) in paper.HV
+        rows.append({
+            "reading": reading, "table": tname, "scenario": s, "algorithm": a,
+            "constraint_model": m, "runs": summ["runs"],
+            "generations": summ["generations"],
+            "feasible_runs": summ["feasible_runs"],
+            "hv_best": st["best"], "hv_mean": st["mean"], "hv_worst": st["worst"],
+            "hv_std": st["std"], "hv_max_any_run": summ["max_hv"],
+            "paper_feasible": paper.paper_feasible(s, a) if m == "paper" else "",
+            "paper_best": pub[0] if pub else None, "paper_mean": pub[1] if pub else None,
+            "paper_worst": pub[2] if pub else None, "paper_std": pub[3] if pub else None,
+            "paper_na": bool(ran_in_paper and pub is None),
+            "knees_certified": summ["certified_knees"],
+            "front_members": summ["front_members"],
+            "front_certified": summ["front_certified"],
+            "front_certified_share": summ["front_certified_share"],
+            "ranksum_p_vs_ansga3_pps": p, "ranksum_marker": mark,
+            "wall_s": summ["timings"]["wall_s"],
+        })
     return rows
 
 
