@@ -168,7 +168,7 @@ BAD = [
     ("constraint_model", "strict", "constraint_model", "must be one of 'paper', 'safe'"),
     ("literal_g3", "yes", "literal_g3", "must be true or false"),
     ("units", "miles", "units", "must be one of 'km', 'm'"),
-    ("origin", {"lat": 100.0, "lon": 0.0}, "origin.lat", "must be <= 90"),
+    ("origin", {"lat": 100.0, "lon": 0.0}, "origin.lat", "must be <= 89"),
     ("origin", {"lon": 0.0}, "origin.lat", "missing required key"),
     ("path.n_waypoints", 2, "path.n_waypoints", "must be >= 3"),
     ("path.n_waypoints", 20.5, "path.n_waypoints", "must be an integer"),

@@ -1,51 +1,248 @@
-"""``uavjax.optimize``: one call for a generic problem or a UAV scenario."""
+"""``uavjax.optimize``: one call for a generic problem or a UAV scenario, and the checks of
+its input that the command line shares.
+
+Every size and seed is checked here, before anything is built or compiled, by one validator
+(:func:`check_sizes`, :func:`check_memory`); the command line calls the same functions and
+only renames the fields to its flags. Bad input raises :class:`InputError`, a ``ValueError``
+that names the field.
+
+Non-finite input is refused, not evaluated: a scenario with a NaN or an infinite coordinate,
+or paths given to :func:`evaluate` with one, raise :class:`InputError` naming the first bad
+entry. (Inside the search no such value arises: decisions stay in the scenario's box.)
+"""
 
 from __future__ import annotations
 
+import hashlib
+import os
+import sys
 from collections.abc import Callable
 from typing import Any
+
+import numpy as np
 
 from uavjax.engine import registry
 from uavjax.engine.core import Problem
 from uavjax.engine.runner import Result, run_algorithm
+
+#: The seed becomes a 32-bit key: larger or negative seeds would alias others.
+SEED_MAX = 2**32 - 1
+#: Generation counters are int32 inside the compiled loop.
+GENERATIONS_MAX = 2**30
+#: The smallest sizes an algorithm can run with.
+MIN_SIZES = {"runs": 1, "pop_size": 4, "generations": 1, "chunk": 1}
+#: Default sizes: the memory message names the size furthest above its default.
+DEFAULT_SIZES = {"runs": 30, "pop_size": 100, "generations": 500}
+
+
+class InputError(ValueError):
+    """Bad input: ``field`` names what is wrong (``"runs"``, ``"scenario.start"``...)."""
+
+    def __init__(self, field: str, what: str) -> None:
+        super().__init__(f"{field}: {what}")
+        self.field = field
+        self.what = what
+
+
+def short(value: Any, limit: int = 60) -> str:
+    """``repr(value)`` cut to about ``limit`` characters, so that a message stays one
+    readable line whatever the user passed."""
+    text = repr(value)
+    return text if len(text) <= limit else text[: limit - 3] + "..."
+
+
+def check_sizes(runs: Any, pop_size: Any, generations: Any, seed: Any, chunk: Any = None) -> None:
+    """Raise :class:`InputError` unless every size is an integer in its range.
+
+    ``runs >= 1``, ``pop_size >= 4``, ``1 <= generations <= 2**30``, ``0 <= seed < 2**32``,
+    ``chunk >= 1`` (or ``None``). Sizes too large for the memory are :func:`check_memory`'s.
+    """
+    values = {"runs": runs, "pop_size": pop_size, "generations": generations, "chunk": chunk}
+    for label, value in values.items():
+        if label == "chunk" and value is None:
+            continue
+        if not isinstance(value, (int, np.integer)) or isinstance(value, (bool, np.bool_)):
+            raise InputError(label, f"must be an integer, got {short(value)}")
+        if value < MIN_SIZES[label]:
+            raise InputError(label, f"must be >= {MIN_SIZES[label]}, got {value}")
+    if generations > GENERATIONS_MAX:
+        raise InputError("generations", f"must be <= {GENERATIONS_MAX}, got {generations}")
+    if not isinstance(seed, (int, np.integer)) or isinstance(seed, (bool, np.bool_)):
+        raise InputError("seed", f"must be an integer, got {short(seed)}")
+    if not 0 <= seed <= SEED_MAX:
+        raise InputError("seed", f"must lie in 0..{SEED_MAX} (the key takes a 32-bit seed), got {short(seed, 40)}")
+
+
+def _eval_floats(scenario: Any) -> int:
+    """float32 values one evaluation of one member holds at its peak (the terrain samples of
+    every segment against every zone, and a few per-sample temporaries)."""
+    from uavjax.algorithms.uav import PAD_ZONES
+
+    safe = scenario.constraint_model == "safe"
+    samples = scenario.n_samples_safe if safe else scenario.n_samples
+    zones = max(int(np.shape(scenario.zones_r)[0]), PAD_ZONES)
+    return (scenario.n_waypoints - 1) * (samples * 8 + zones * 6)
+
+
+def memory_estimate(runs: int, pop_size: int, generations: int, n_var: int,
+                    eval_floats: int = 0, n_obj: int = 2, n_con: int = 5) -> int:
+    """Bytes a sweep needs, estimated from its sizes (an upper-side estimate; see
+    ``docs/scenario-files.md`` for how it was checked against measured peaks).
+
+    Per run, with ``P = 2 pop_size`` (parents and offspring): the sorting and niching
+    matrices (about ``12 P^2`` values), the members' variables and evaluations; over the
+    sweep, the per-generation history (about ``16`` values per run and generation), held on
+    the host.
+    """
+    p = 2 * pop_size
+    per_run = 12 * p * p + p * (4 * n_var + n_obj + n_con + eval_floats)
+    history = generations * (16 + 2 * n_obj)
+    return 4 * runs * (per_run + history)
+
+
+def available_memory() -> int:
+    """Bytes this process may still use: the host's available memory, or, once JAX runs on
+    an accelerator, that device's memory limit if it is smaller."""
+    avail = None
+    try:
+        with open("/proc/meminfo") as fh:
+            for line in fh:
+                if line.startswith("MemAvailable:"):
+                    avail = int(line.split()[1]) * 1024
+    except OSError:
+        pass
+    if avail is None:
+        try:
+            avail = os.sysconf("SC_AVPHYS_PAGES") * os.sysconf("SC_PAGE_SIZE")
+        except (ValueError, OSError, AttributeError):
+            avail = 1 << 62  # unknown: let the sizes through
+    if "jax" in sys.modules:  # only if JAX is already up: this check must not start it
+        try:
+            import jax
+
+            dev = jax.local_devices()[0]
+            stats = dev.memory_stats() if dev.platform != "cpu" else None
+            if stats and stats.get("bytes_limit"):
+                avail = min(avail, int(stats["bytes_limit"]) - int(stats.get("bytes_in_use", 0)))
+        except Exception:  # noqa: BLE001 - the device limit is a refinement only
+            pass
+    return avail
+
+
+def _gb(n: float) -> str:
+    return f"{n / 1e9:.3g} GB"
+
+
+def check_memory(runs: int, pop_size: int, generations: int, n_var: int, scenario: Any = None,
+                 available: int | None = None) -> int:
+    """Raise :class:`InputError` when the sweep's :func:`memory_estimate` exceeds the
+    available memory; the field named is the size furthest above its default (for a
+    scenario, its waypoint and sample counts and its zones count too). Returns the estimate."""
+    extra = 0 if scenario is None else _eval_floats(scenario)
+    need = memory_estimate(runs, pop_size, generations, n_var, extra)
+    have = available_memory() if available is None else available
+    if need <= have:
+        return need
+    ratios = {k: v / DEFAULT_SIZES[k] for k, v in
+              (("runs", runs), ("pop_size", pop_size), ("generations", generations))}
+    if scenario is not None:
+        safe = scenario.constraint_model == "safe"
+        ratios["scenario path.n_waypoints"] = scenario.n_waypoints / 20
+        ratios["scenario path.n_samples_safe" if safe else "scenario path.n_samples"] = (
+            (scenario.n_samples_safe if safe else scenario.n_samples) / 20)
+        ratios["scenario zones"] = int(np.shape(scenario.zones_r)[0]) / 8
+    field = max(ratios, key=ratios.get)
+    raise InputError(field, f"the sweep needs about {_gb(need)} of memory and {_gb(have)} is "
+                            f"available (runs {runs}, pop_size {pop_size}, generations {generations}); lower it")
 
 
 def with_model(scenario, constraint_model: str | None = None, literal_g3: bool | None = None):
     """``scenario`` with another constraint model (``"paper"`` / ``"safe"``) or g3 reading."""
     import dataclasses
 
-    if constraint_model is not None and constraint_model not in ("paper", "safe"):
-        raise ValueError(f"constraint model must be 'paper' or 'safe', got {constraint_model!r}")
+    from uavjax.scenarios import check_model
+
     changes = {}
     if constraint_model is not None:
-        changes["constraint_model"] = constraint_model
+        changes["constraint_model"] = check_model(constraint_model)
     if literal_g3 is not None:
         changes["literal_g3"] = bool(literal_g3)
     return dataclasses.replace(scenario, **changes) if changes else scenario
 
 
 def as_problem(problem: Any, constraint_model: str | None = None) -> Problem:
-    """A :class:`Problem` from a Problem, a scenario pytree, a scenario name or a TOML path."""
+    """A :class:`Problem` from a Problem, a scenario pytree, a scenario name or a TOML path.
+
+    Planning defaults to the ``"safe"`` model (its feasible paths pass ``certify``): a
+    built-in name gives the safe scenario, a file its own ``constraint_model`` (safe unless
+    it says ``"paper"``), a :class:`~uavjax.scenarios.Scenario` the model it carries;
+    ``constraint_model`` overrides all three.
+    """
     if isinstance(problem, Problem):
         return problem
     from uavjax import scenarios
     from uavjax.algorithms.uav import UAVProblem
 
+    if constraint_model is not None:
+        scenarios.check_model(constraint_model)
     if isinstance(problem, str):
         if problem.endswith(".toml"):
-            scen = scenarios.load(problem)
-            if constraint_model is not None:
-                scen = with_model(scen, constraint_model)
+            scen = with_model(scenarios.load(problem), constraint_model)
         else:
-            scen = scenarios.get(problem, constraint_model=constraint_model or "paper")
+            scen = scenarios.get(problem, constraint_model=constraint_model or "safe")
         return UAVProblem(scen)
     if isinstance(problem, scenarios.Scenario):
-        if constraint_model is not None:
-            problem = with_model(problem, constraint_model)
-        return UAVProblem(problem)
+        scenarios.check(problem)
+        return UAVProblem(with_model(problem, constraint_model))
     raise TypeError(
         f"optimize needs a Problem, a Scenario, a scenario name or a .toml path, got {type(problem).__name__}"
     )
+
+
+def data_fingerprint(data: Any) -> str | None:
+    """A hash of a problem's data (array bytes, shapes, dtypes and static fields; a
+    scenario's name left out), or ``None`` without data: a checkpoint made under other data
+    is refused on resume."""
+    if data is None:
+        return None
+    import dataclasses
+
+    import jax
+
+    if dataclasses.is_dataclass(data) and hasattr(data, "name"):
+        data = dataclasses.replace(data, name="")
+    leaves, treedef = jax.tree_util.tree_flatten(data)
+    h = hashlib.sha256(str(treedef).encode())
+    for leaf in leaves:
+        a = np.asarray(leaf)
+        h.update(f"{a.dtype}{a.shape}".encode())
+        h.update(np.ascontiguousarray(a).tobytes())
+    return h.hexdigest()[:16]
+
+
+def evaluate(paths: Any, scenario: Any):
+    """:func:`uavjax.problem.evaluate` of user-given paths ``(..., N_w, 3)``, refusing
+    non-finite coordinates and paths whose shape does not match the scenario's ``N_w``."""
+    from uavjax import problem as uav_problem
+
+    return uav_problem.evaluate(check_paths(paths, scenario), scenario)
+
+
+def check_paths(paths: Any, scenario: Any, field: str = "paths") -> np.ndarray:
+    """``paths`` as a float32 array ``(..., N_w, 3)``; :class:`InputError` on a wrong shape
+    or a NaN / infinite / beyond-float32 coordinate (the index of the first is given)."""
+    try:
+        a = np.asarray(paths, dtype=np.float64)
+    except (TypeError, ValueError) as e:
+        raise InputError(field, f"not an array of numbers ({short(str(e))})") from None
+    nw = scenario.n_waypoints
+    if a.ndim < 2 or a.shape[-2:] != (nw, 3):
+        raise InputError(field, f"must have shape (..., {nw}, 3), got {a.shape}")
+    bad = ~np.isfinite(a) | (np.abs(a) > np.finfo(np.float32).max)
+    if bad.any():
+        idx = tuple(int(i) for i in np.argwhere(bad)[0])
+        raise InputError(field, f"coordinate {idx} is {a[idx]!r}: NaN and infinite coordinates are refused")
+    return a.astype(np.float32)
 
 
 def optimize(
@@ -74,29 +271,38 @@ def optimize(
       algorithm: registered name (``uavjax.algorithms_list()``); default ``"ansga3-pps"`` for
         a scenario and ``"nsga3"`` for a generic problem.
       pop_size, generations, runs, seed: sizes and base seed (run ``i`` uses
-        ``fold_in(PRNGKey(seed), i)``).
+        ``fold_in(PRNGKey(seed), i)``); checked by :func:`check_sizes` and
+        :func:`check_memory` before anything is built.
       hv_ref: reference point of the per-generation HV record; ``"auto"`` = (3.5, 3.5) for a
         scenario and none for a generic problem; ``None`` = no HV record.
       progress: ``progress(done, total)`` called every generation from the compiled loop.
-      chunk, checkpoint_dir, resume: advance in chunks, checkpoint after each, resume.
-      constraint_model: ``"paper"`` or ``"safe"`` for a scenario (overrides the scenario's).
+      chunk, checkpoint_dir, resume: advance in chunks, checkpoint after each, resume (the
+        checkpoint records a fingerprint of the problem's data: a resume under changed data
+        is refused).
+      constraint_model: ``"paper"`` or ``"safe"`` for a scenario; planning defaults to
+        ``"safe"`` (see :func:`as_problem`).
       keys: explicit per-run keys ``(runs, 2)``, e.g. a slice of
         ``uavjax.engine.runner.run_keys(seed, total)`` when hosts split one sweep.
       **options: algorithm options (e.g. ``F``, ``local_rate``, ``tc_ratio``).
+
+    Raises:
+      InputError: a size, the seed or the scenario is out of range.
     """
+    check_sizes(runs, pop_size, generations, seed, chunk)
     prob = as_problem(problem, constraint_model)
     from uavjax.algorithms.uav import HV_REF, UAVProblem
 
     is_uav = isinstance(prob, UAVProblem)
+    check_memory(runs, pop_size, generations, prob.n_var, prob.scenario if is_uav else None)
     if algorithm is None:
         algorithm = "ansga3-pps" if is_uav else "nsga3"
-    for label, value, low in (("runs", runs, 1), ("pop_size", pop_size, 4), ("generations", generations, 1)):
-        if not isinstance(value, int) or isinstance(value, bool) or value < low:
-            raise ValueError(f"{label} must be an integer >= {low}, got {value!r}")
     if hv_ref == "auto":
         hv_ref = HV_REF if is_uav else None
     alg = registry.build(algorithm, prob, pop_size, generations, **options)
     settings = {"problem": prob.name, "pop_size": pop_size, "options": options}
+    fp = data_fingerprint(prob.data)
+    if fp is not None:
+        settings["data_fingerprint"] = fp
     if is_uav:
         scen = prob.scenario
         settings.update(constraint_model=scen.constraint_model, literal_g3=scen.literal_g3)

@@ -7,7 +7,7 @@ compiled function's cache key.
 
 The paper's three scenarios (Shen et al., Drones 2021, Section 4.1, Tables 1-3, as read in
 ``docs/paper-notes.md``) are built in: :func:`get` and :func:`names`. Scenario files (TOML)
-are read by :func:`load`; the three built-ins also ship as ``uavjax/data/scenarioN.toml``.
+are read by :func:`load` (:mod:`uavjax.scenario_file`); the three built-ins also ship as ``uavjax/data/scenarioN.toml``.
 """
 
 from __future__ import annotations
@@ -21,12 +21,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from uavjax.terrain import AnalyticTerrain, GridTerrain, analytic, grid, height
-
-try:  # Python >= 3.11
-    import tomllib
-except ModuleNotFoundError:  # pragma: no cover - Python 3.10 needs the tomli backport
-    import tomli as tomllib
+from uavjax.terrain import AnalyticTerrain, GridTerrain, analytic
 
 __all__ = [
     "Scenario",
@@ -38,6 +33,9 @@ __all__ = [
     "make",
     "data_file",
     "CONSTRAINT_MODELS",
+    "MIN_SEPARATION",
+    "check",
+    "check_model",
 ]
 
 CONSTRAINT_MODELS = ("paper", "safe")
@@ -154,8 +152,7 @@ def make(
     """Build a :class:`Scenario` from plain numbers (angles in DEGREES, zones as
     ``[(x, y, r), ...]``). Every array is cast to float32 the same way, so a built-in and a
     file describing it give bit-equal scenarios."""
-    if constraint_model not in CONSTRAINT_MODELS:
-        raise ValueError(f"constraint_model must be one of {CONSTRAINT_MODELS}, got {constraint_model!r}")
+    check_model(constraint_model)
     z = np.asarray(zones, dtype=np.float64).reshape(-1, 3)
     return Scenario(
         terrain=terrain,
@@ -255,286 +252,54 @@ def get(name: str, constraint_model: str = "paper", literal_g3: bool = False) ->
 
 
 class ScenarioError(ValueError):
-    """A malformed scenario file; the message names the file, the field and what is wrong."""
+    """A malformed scenario (file); the message names the file, the field and what is wrong."""
 
 
-# ----------------------------------------------------------------------------- scenario files
-#
-# The format is documented in docs/scenario-files.md. Every check below raises ScenarioError
-# with "<file>: <field>: <what is wrong>"; fields are dotted TOML paths ("limits.h_min",
-# "zones[2].r", "terrain.peaks[0].L1").
-
-_UNITS = ("km", "m")
-_KEYS = {
-    "": {"name", "constraint_model", "literal_g3", "units", "origin", "path", "bounds",
-         "limits", "terrain", "zones"},
-    "origin": {"lat", "lon", "alt"},
-    "path": {"start", "end", "n_waypoints", "n_samples", "n_samples_safe"},
-    "bounds": {"lower", "upper"},
-    "limits": {"h_min", "theta_max_deg", "alpha_max_deg", "l_min", "l_max"},
-    "terrain.peaks": {"type", "peaks"},
-    "terrain.grid": {"type", "file", "format", "xy_scale", "z_scale"},
-    "peak": {"h", "o1", "o2", "L1", "L2"},
-    "zone": {"x", "y", "r"},
-}
-_REQUIRED = {
-    "": {"path", "bounds", "limits", "terrain"},
-    "origin": {"lat", "lon"},
-    "path": {"start", "end"},
-    "bounds": {"lower", "upper"},
-    "limits": {"h_min", "theta_max_deg", "alpha_max_deg", "l_min", "l_max"},
-    "terrain.peaks": {"type", "peaks"},
-    "terrain.grid": {"type", "file"},
-    "peak": {"h", "o1", "o2", "L1", "L2"},
-    "zone": {"x", "y", "r"},
-}
+#: The start and the end must lie at least this share of the box's diagonal apart: f1
+#: divides the path length by their distance.
+MIN_SEPARATION = 1e-3
 
 
-class _File:
-    """Typed access to a parsed TOML document, raising ScenarioError with file and field."""
-
-    def __init__(self, path: Any) -> None:
-        self.path = path
-
-    def fail(self, field: str, what: str) -> ScenarioError:
-        return ScenarioError(f"{self.path}: {field}: {what}")
-
-    def table(self, value: Any, field: str, kind: str) -> dict:
-        if not isinstance(value, dict):
-            raise self.fail(field, f"must be a table, got {_tname(value)}")
-        prefix = f"{field}." if field else ""
-        unknown = sorted(set(value) - _KEYS[kind])
-        if unknown:
-            raise self.fail(prefix + unknown[0], f"unknown key (allowed here: {', '.join(sorted(_KEYS[kind]))})")
-        missing = sorted(_REQUIRED[kind] - set(value))
-        if missing:
-            raise self.fail(prefix + missing[0], "missing required key")
-        return value
-
-    def number(self, value: Any, field: str, *, lo: float | None = None, hi: float | None = None,
-               lo_open: bool = False, hi_open: bool = False) -> float:
-        if isinstance(value, bool) or not isinstance(value, (int, float)):
-            raise self.fail(field, f"must be a number, got {_tname(value)} {value!r}")
-        v = float(value)
-        if not math.isfinite(v):
-            raise self.fail(field, f"must be finite, got {value!r}")
-        if lo is not None and (v <= lo if lo_open else v < lo):
-            raise self.fail(field, f"must be {'>' if lo_open else '>='} {lo:g}, got {v:g}")
-        if hi is not None and (v >= hi if hi_open else v > hi):
-            raise self.fail(field, f"must be {'<' if hi_open else '<='} {hi:g}, got {v:g}")
-        return v
-
-    def integer(self, value: Any, field: str, lo: int) -> int:
-        if isinstance(value, bool) or not isinstance(value, int):
-            raise self.fail(field, f"must be an integer, got {_tname(value)} {value!r}")
-        if value < lo:
-            raise self.fail(field, f"must be >= {lo}, got {value}")
-        return int(value)
-
-    def vec3(self, value: Any, field: str) -> tuple[float, float, float]:
-        if not isinstance(value, list) or len(value) != 3:
-            raise self.fail(field, f"must be an array of 3 numbers [x, y, z], got {value!r}")
-        return tuple(self.number(v, f"{field}[{i}]") for i, v in enumerate(value))
-
-    def string(self, value: Any, field: str, choices: tuple[str, ...] | None = None) -> str:
-        if not isinstance(value, str):
-            raise self.fail(field, f"must be a string, got {_tname(value)} {value!r}")
-        if choices is not None and value not in choices:
-            raise self.fail(field, f"must be one of {', '.join(repr(c) for c in choices)}, got {value!r}")
-        return value
-
-    def boolean(self, value: Any, field: str) -> bool:
-        if not isinstance(value, bool):
-            raise self.fail(field, f"must be true or false, got {_tname(value)} {value!r}")
-        return value
+def check_model(model: Any) -> str:
+    """``model`` if it is one of :data:`CONSTRAINT_MODELS`, else ``ValueError`` (the one
+    place the constraint-model names are checked)."""
+    if not isinstance(model, str) or model not in CONSTRAINT_MODELS:
+        shown = repr(model) if len(repr(model)) <= 40 else repr(model)[:37] + "..."
+        raise ValueError(f"constraint model must be one of {', '.join(map(repr, CONSTRAINT_MODELS))}, got {shown}")
+    return model
 
 
-def _tname(v: Any) -> str:
-    return {bool: "boolean", int: "integer", float: "float", str: "string", list: "array",
-            dict: "table"}.get(type(v), type(v).__name__)
+def separation_problem(start: Any, end: Any, lower: Any, upper: Any) -> str | None:
+    """Why ``start`` and ``end`` are too close for the objectives (``None`` if they are not):
+    their distance must be at least :data:`MIN_SEPARATION` of the box's diagonal."""
+    dist = math.dist(map(float, start), map(float, end))
+    need = MIN_SEPARATION * math.dist(map(float, lower), map(float, upper))
+    if dist >= need and dist > 0:
+        return None
+    return (f"lies {dist:.6g} from path.start; the two must be at least {need:.6g} apart "
+            f"({MIN_SEPARATION:g} of the box's diagonal: f1 divides by their distance)")
 
 
-def _read_grid(f: _File, t: dict, base: Any, units: str) -> GridTerrain:
-    """A gridded terrain from an .npz file (path relative to the scenario file)."""
-    name = f.string(t["file"], "terrain.file")
-    fmt = f.string(t.get("format", "xyz"), "terrain.format", ("xyz", "matplotlib"))
-    xy_scale = f.number(t.get("xy_scale", 1.0), "terrain.xy_scale", lo=0, lo_open=True)
-    z_scale = f.number(t.get("z_scale", 1.0), "terrain.z_scale", lo=0, lo_open=True)
-    if name.startswith("matplotlib:"):
-        import matplotlib.cbook as cbook
-
-        try:
-            file = Path(cbook.get_sample_data(name.split(":", 1)[1], asfileobj=False))
-        except Exception as e:  # noqa: BLE001 - reported with the field
-            raise f.fail("terrain.file", f"no matplotlib sample data {name!r} ({e})") from e
-    else:
-        file = (Path(base).parent / name)
-    if not file.is_file():
-        raise f.fail("terrain.file", f"elevation file not found: {str(file)!r}")
-    try:
-        with np.load(file, allow_pickle=False) as npz:
-            data = {k: np.asarray(npz[k]) for k in npz.files}
-    except Exception as e:  # noqa: BLE001 - reported with the field
-        raise f.fail("terrain.file", f"cannot read {str(file)!r} as .npz ({e})") from e
-
-    def need(key: str) -> np.ndarray:
-        if key not in data:
-            raise f.fail("terrain.file", f"{str(file)!r} has no array {key!r} (format {fmt!r} needs it; it has {sorted(data)})")
-        a = data[key]
-        if not np.issubdtype(a.dtype, np.number):
-            raise f.fail("terrain.file", f"array {key!r} in {str(file)!r} is not numeric")
+def check(scenario: Scenario) -> Scenario:
+    """``scenario`` if its arrays are finite and its start and end far enough apart, else
+    :class:`ScenarioError` naming the field (for scenarios built in code; files are checked,
+    field by field, when they are loaded)."""
+    for name in ("zones_xy", "zones_r", "start", "end", "lower", "upper", "h_min", "theta_max",
+                 "alpha_max", "l_min", "l_max"):
+        a = np.asarray(getattr(scenario, name), np.float64)
         if not np.all(np.isfinite(a)):
-            raise f.fail("terrain.file", f"array {key!r} in {str(file)!r} has NaN or infinite values")
-        return a.astype(np.float64)
-
-    if fmt == "xyz":
-        x, y, z = need("x"), need("y"), need("z")
-    else:
-        x, y, z = _matplotlib_dem(f, need, units)
-    if x.ndim != 1 or y.ndim != 1 or x.size < 2 or y.size < 2:
-        raise f.fail("terrain.file", f"x and y must be 1-D with at least 2 nodes, got shapes {x.shape}, {y.shape}")
-    if z.shape != (y.size, x.size):
-        raise f.fail("terrain.file", f"z must have shape (len(y), len(x)) = {(y.size, x.size)}, got {z.shape}")
-    for key, a in (("x", x), ("y", y)):
-        if not np.all(np.diff(a) > 0):
-            k = int(np.argmax(np.diff(a) <= 0))
-            raise f.fail("terrain.file", f"{key} must be strictly increasing, but {key}[{k + 1}] = {a[k + 1]:g} <= {key}[{k}] = {a[k]:g}")
-    return grid(x * xy_scale, y * xy_scale, z * z_scale)
-
-
-def _matplotlib_dem(f: _File, need: Any, units: str):
-    """Matplotlib's sample DEM layout (``jacksboro_fault_dem.npz``): ``elevation`` rows from
-    north to south, spacing ``dx``, ``dy`` in degrees, elevations in metres. The spacing is
-    converted to metres as matplotlib's hill-shading example does (``dy = 111200 dy``,
-    ``dx = 111200 dx cos(ymin)``); rows are flipped so that y increases northwards from the
-    southern edge; x increases eastwards from the western edge; km scenarios get km."""
-    elev = need("elevation")
-    if elev.ndim != 2:
-        raise f.fail("terrain.file", f"elevation must be 2-D, got shape {elev.shape}")
-    dx, dy, ymin = float(need("dx")), float(need("dy")), float(need("ymin"))
-    if not (dx > 0 and dy > 0):
-        raise f.fail("terrain.file", f"dx and dy must be > 0, got {dx:g}, {dy:g}")
-    dy_m = 111200.0 * dy
-    dx_m = 111200.0 * dx * math.cos(math.radians(ymin))
-    to_units = 1e-3 if units == "km" else 1.0
-    ny, nx = elev.shape
-    x = np.arange(nx) * dx_m * to_units
-    y = np.arange(ny) * dy_m * to_units
-    return x, y, elev[::-1] * to_units
+            raise ScenarioError(f"scenario {scenario.name!r}: {name}: must be finite, got {np.array2string(a, threshold=6)}")
+    for name, leaf in zip(scenario.terrain._fields, scenario.terrain, strict=True):
+        if not np.all(np.isfinite(np.asarray(leaf, np.float64))):
+            raise ScenarioError(f"scenario {scenario.name!r}: terrain.{name}: has NaN or infinite values")
+    why = separation_problem(scenario.start, scenario.end, scenario.lower, scenario.upper)
+    if why:
+        raise ScenarioError(f"scenario {scenario.name!r}: end: {why}")
+    return scenario
 
 
 def load(path: Any) -> Scenario:
-    """Read a scenario file (TOML); the format is in ``docs/scenario-files.md``.
+    """Read a scenario file (TOML); see :func:`uavjax.scenario_file.load`."""
+    from uavjax.scenario_file import load as _load
 
-    A file's constraint model is ``"safe"`` unless it says ``constraint_model = "paper"``.
-    Angles are in degrees in the file (radians in the returned :class:`Scenario`).
-
-    Raises:
-      ScenarioError: the file is missing or malformed: the message names the file, the field
-        and what is wrong.
-    """
-    f = _File(path)
-    p = Path(path)
-    if not p.is_file():
-        raise ScenarioError(f"{path}: (file): no such scenario file")
-    try:
-        with open(p, "rb") as fh:
-            doc = tomllib.load(fh)
-    except tomllib.TOMLDecodeError as e:
-        raise ScenarioError(f"{path}: (syntax): not valid TOML: {e}") from e
-    f.table(doc, "", "")
-
-    name = f.string(doc.get("name", p.stem), "name")
-    model = f.string(doc.get("constraint_model", "safe"), "constraint_model", CONSTRAINT_MODELS)
-    literal = f.boolean(doc.get("literal_g3", False), "literal_g3")
-    units = f.string(doc.get("units", "km"), "units", _UNITS)
-    origin = None
-    if "origin" in doc:
-        o = f.table(doc["origin"], "origin", "origin")
-        origin = (f.number(o["lat"], "origin.lat", lo=-90, hi=90),
-                  f.number(o["lon"], "origin.lon", lo=-180, hi=180),
-                  f.number(o.get("alt", 0.0), "origin.alt"))
-
-    pa = f.table(doc["path"], "path", "path")
-    start = f.vec3(pa["start"], "path.start")
-    end = f.vec3(pa["end"], "path.end")
-    n_w = f.integer(pa.get("n_waypoints", 20), "path.n_waypoints", 3)
-    n_m = f.integer(pa.get("n_samples", 5), "path.n_samples", 1)
-    n_s = f.integer(pa.get("n_samples_safe", 20), "path.n_samples_safe", 1)
-
-    b = f.table(doc["bounds"], "bounds", "bounds")
-    lower = f.vec3(b["lower"], "bounds.lower")
-    upper = f.vec3(b["upper"], "bounds.upper")
-    for i, ax in enumerate("xyz"):
-        if not lower[i] < upper[i]:
-            raise f.fail(f"bounds.upper[{i}]", f"{ax}: upper {upper[i]:g} must be > lower {lower[i]:g}")
-
-    li = f.table(doc["limits"], "limits", "limits")
-    h_min = f.number(li["h_min"], "limits.h_min", lo=0)
-    theta = f.number(li["theta_max_deg"], "limits.theta_max_deg", lo=0, hi=180, lo_open=True, hi_open=True)
-    alpha = f.number(li["alpha_max_deg"], "limits.alpha_max_deg", lo=0, hi=90, lo_open=True, hi_open=True)
-    l_min = f.number(li["l_min"], "limits.l_min", lo=0)
-    l_max = f.number(li["l_max"], "limits.l_max", lo=0, lo_open=True)
-    if not l_max > l_min:
-        raise f.fail("limits.l_max", f"must be > l_min = {l_min:g}, got {l_max:g}")
-
-    te = doc["terrain"]
-    if not isinstance(te, dict):
-        raise f.fail("terrain", f"must be a table, got {_tname(te)}")
-    kind = f.string(te.get("type"), "terrain.type", ("peaks", "grid")) if "type" in te else None
-    if kind is None:
-        raise f.fail("terrain.type", "missing required key (\"peaks\" or \"grid\")")
-    f.table(te, "terrain", f"terrain.{kind}")
-    if kind == "peaks":
-        pk = te["peaks"]
-        if not isinstance(pk, list) or not pk:
-            raise f.fail("terrain.peaks", "must be a non-empty array of tables [[terrain.peaks]]")
-        cols: dict[str, list[float]] = {k: [] for k in ("h", "o1", "o2", "L1", "L2")}
-        for i, row in enumerate(pk):
-            fld = f"terrain.peaks[{i}]"
-            row = f.table(row, fld, "peak")
-            for k in cols:
-                lo_open = k in ("L1", "L2")
-                cols[k].append(f.number(row[k], f"{fld}.{k}", lo=0 if lo_open else None, lo_open=lo_open))
-        ter: AnalyticTerrain | GridTerrain = analytic(**cols)
-    else:
-        ter = _read_grid(f, te, p, units)
-
-    zones = []
-    zl = doc.get("zones", [])
-    if not isinstance(zl, list):
-        raise f.fail("zones", f"must be an array of tables [[zones]], got {_tname(zl)}")
-    for i, z in enumerate(zl):
-        fld = f"zones[{i}]"
-        z = f.table(z, fld, "zone")
-        zones.append((f.number(z["x"], f"{fld}.x"), f.number(z["y"], f"{fld}.y"),
-                      f.number(z["r"], f"{fld}.r", lo=0, lo_open=True)))
-
-    # Start and end: inside the box, outside every zone, start above the ground (the launch
-    # point is exempt from h_min), end at least h_min above it.
-    for key, pt in (("start", start), ("end", end)):
-        for i, ax in enumerate("xyz"):
-            if not lower[i] <= pt[i] <= upper[i]:
-                raise f.fail(f"path.{key}", f"{ax} = {pt[i]:g} is outside the bounds [{lower[i]:g}, {upper[i]:g}]")
-        for i, (zx, zy, zr) in enumerate(zones):
-            dist = math.hypot(pt[0] - zx, pt[1] - zy)
-            if dist < zr:
-                raise f.fail(f"path.{key}", f"lies inside no-fly zone zones[{i}] (distance {dist:g} from its centre < radius {zr:g})")
-    g_start = float(height(start[0], start[1], ter))
-    g_end = float(height(end[0], end[1], ter))
-    if start[2] < g_start:
-        raise f.fail("path.start", f"z = {start[2]:g} is below the ground ({g_start:.6g} there)")
-    if end[2] - g_end < h_min:
-        raise f.fail("path.end", f"z = {end[2]:g} is less than h_min = {h_min:g} above the ground ({g_end:.6g} there)")
-
-    # The safe model bounds every leg by l_max: N_w - 1 legs must be able to span the trip.
-    span = math.dist(start, end)
-    if model == "safe" and (n_w - 1) * l_max < span:
-        raise f.fail("limits.l_max", f"{n_w - 1} legs of at most {l_max:g} cannot span the {span:.6g} from start to end (raise l_max or path.n_waypoints)")
-
-    return make(
-        name=name, terrain=ter, zones=zones, start=start, end=end, lower=lower, upper=upper,
-        h_min=h_min, theta_max_deg=theta, alpha_max_deg=alpha, l_min=l_min, l_max=l_max,
-        n_waypoints=n_w, n_samples=n_m, n_samples_safe=n_s, constraint_model=model,
-        literal_g3=literal, origin=origin, units=units,
-    )
+    return _load(path)

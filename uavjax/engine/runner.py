@@ -19,7 +19,6 @@ import dataclasses
 import hashlib
 import json
 import os
-import tempfile
 import time
 from collections.abc import Callable
 from typing import Any
@@ -30,6 +29,7 @@ import numpy as np
 from jax.sharding import NamedSharding, PartitionSpec
 
 from uavjax.engine.core import Algorithm, Population, Problem
+from uavjax.provenance import atomic_write_npz
 
 
 @dataclasses.dataclass
@@ -103,13 +103,8 @@ class _Checkpoint:
             hist = {k: np.concatenate([h[k] for h in history], axis=1) for k in history[0]}
             arrays.update({f"hist_{k}": v for k, v in hist.items()})
         meta = json.dumps({"t": t, "fingerprint": self.fingerprint, "n_leaves": len(leaves)})
-        fd, tmp = tempfile.mkstemp(dir=self.directory, suffix=".tmp.npz")
-        os.close(fd)
-        with open(tmp, "wb") as fh:
-            np.savez(fh, meta=np.frombuffer(meta.encode(), dtype=np.uint8), **arrays)
-            fh.flush()
-            os.fsync(fh.fileno())
-        os.replace(tmp, self.path)
+        atomic_write_npz(self.path, compress=False, meta=np.frombuffer(meta.encode(), dtype=np.uint8),
+                         **arrays)
 
     def load(self, template: Any) -> tuple[int, Any, list[dict]]:
         if not os.path.exists(self.path):
@@ -158,8 +153,8 @@ def _executable_key(problem, settings, chunk, hv_ref, progress, runs, padded):
     pkey = getattr(problem, "cache_key", None) if problem is not None else None
     if pkey is None:
         return None
-    # The seed enters as keys, the problem's name as nothing: neither changes the program.
-    config = {k: v for k, v in settings.items() if k not in ("seed", "problem")}
+    # The seed enters as keys, the problem's name and data as arguments: none changes the program.
+    config = {k: v for k, v in settings.items() if k not in ("seed", "problem", "data_fingerprint")}
     ref = None if hv_ref is None else tuple(np.asarray(hv_ref).tolist())
     return (pkey, _fingerprint(config), chunk, ref, progress is not None, runs, padded,
             len(jax.local_devices()))

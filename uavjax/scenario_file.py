@@ -1,0 +1,383 @@
+"""Scenario files (TOML): read, check field by field, build a :class:`~uavjax.scenarios.Scenario`.
+
+The format is documented in ``docs/scenario-files.md``. Every check raises
+:class:`~uavjax.scenarios.ScenarioError` with ``"<file>: <field>: <what is wrong>"``; fields
+are dotted TOML paths (``"limits.h_min"``, ``"zones[2].r"``, ``"terrain.peaks[0].L1"``).
+Everything the model will compute in float32 is checked here, so that no value reaches the
+compiled code that would overflow there or collapse to zero.
+"""
+
+from __future__ import annotations
+
+import math
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from uavjax.scenarios import CONSTRAINT_MODELS, Scenario, ScenarioError, make, separation_problem
+from uavjax.terrain import AnalyticTerrain, GridTerrain, analytic, grid, height
+
+try:  # Python >= 3.11
+    import tomllib
+except ModuleNotFoundError:  # pragma: no cover - Python 3.10 needs the tomli backport
+    import tomli as tomllib
+
+#: Largest magnitude of any length or coordinate: squares of differences must stay well
+#: inside float32's range (3.4e38), and the geometry squares them.
+MAX_MAGNITUDE = 1e9
+#: Largest counts of waypoints and samples (the memory check bounds their product with the
+#: population; these bound each alone).
+MAX_WAYPOINTS = 1000
+MAX_SAMPLES = 10_000
+#: The latitudes the exporters can place an origin at (``uavjax.export`` refuses the poles,
+#: where east and north are undefined); checked at load time so a file fails early.
+ORIGIN_LAT_LIMIT = 89.0
+#: Longest value quoted in a message.
+_QUOTE = 60
+
+_UNITS = ("km", "m")
+_KEYS = {
+    "": {"name", "constraint_model", "literal_g3", "units", "origin", "path", "bounds",
+         "limits", "terrain", "zones"},
+    "origin": {"lat", "lon", "alt"},
+    "path": {"start", "end", "n_waypoints", "n_samples", "n_samples_safe"},
+    "bounds": {"lower", "upper"},
+    "limits": {"h_min", "theta_max_deg", "alpha_max_deg", "l_min", "l_max"},
+    "terrain.peaks": {"type", "peaks"},
+    "terrain.grid": {"type", "file", "format", "xy_scale", "z_scale"},
+    "peak": {"h", "o1", "o2", "L1", "L2"},
+    "zone": {"x", "y", "r"},
+}
+_REQUIRED = {
+    "": {"path", "bounds", "limits", "terrain"},
+    "origin": {"lat", "lon"},
+    "path": {"start", "end"},
+    "bounds": {"lower", "upper"},
+    "limits": {"h_min", "theta_max_deg", "alpha_max_deg", "l_min", "l_max"},
+    "terrain.peaks": {"type", "peaks"},
+    "terrain.grid": {"type", "file"},
+    "peak": {"h", "o1", "o2", "L1", "L2"},
+    "zone": {"x", "y", "r"},
+}
+
+
+def _cut(text: str, limit: int = _QUOTE) -> str:
+    return text if len(text) <= limit else text[: limit - 3] + "..."
+
+
+def _short(value: Any) -> str:
+    """``repr(value)``, cut: a message quotes what the user wrote, but not 50 MB of it."""
+    return _cut(repr(value))
+
+
+def _tname(v: Any) -> str:
+    return {bool: "boolean", int: "integer", float: "float", str: "string", list: "array",
+            dict: "table"}.get(type(v), type(v).__name__)
+
+
+class _File:
+    """Typed access to a parsed TOML document, raising ScenarioError with file and field."""
+
+    def __init__(self, path: Any) -> None:
+        self.path = _cut(str(path), 200)
+
+    def fail(self, field: str, what: str) -> ScenarioError:
+        return ScenarioError(f"{self.path}: {field}: {what}")
+
+    def table(self, value: Any, field: str, kind: str) -> dict:
+        if not isinstance(value, dict):
+            raise self.fail(field, f"must be a table, got {_tname(value)}")
+        prefix = f"{field}." if field else ""
+        unknown = sorted(set(value) - _KEYS[kind])
+        if unknown:
+            raise self.fail(prefix + _cut(str(unknown[0])),
+                            f"unknown key (allowed here: {', '.join(sorted(_KEYS[kind]))})")
+        missing = sorted(_REQUIRED[kind] - set(value))
+        if missing:
+            raise self.fail(prefix + missing[0], "missing required key")
+        return value
+
+    def number(self, value: Any, field: str, *, lo: float | None = None, hi: float | None = None,
+               lo_open: bool = False, hi_open: bool = False, mag: float = MAX_MAGNITUDE) -> float:
+        """A finite number within ``[-mag, mag]`` (and ``lo``/``hi``); a bound that is open at
+        0 also refuses values that float32 rounds to 0."""
+        if isinstance(value, bool) or not isinstance(value, (int, float)):
+            raise self.fail(field, f"must be a number, got {_tname(value)} {_short(value)}")
+        if isinstance(value, int) and abs(value) > mag:
+            raise self.fail(field, f"must lie within +-{mag:g}, got {_short(value)}")
+        v = float(value)
+        if not math.isfinite(v):
+            raise self.fail(field, f"must be finite, got {value!r}")
+        if abs(v) > mag:
+            raise self.fail(field, f"must lie within +-{mag:g} (float32 computations square it), got {v:g}")
+        if lo is not None and (v <= lo if lo_open else v < lo):
+            raise self.fail(field, f"must be {'>' if lo_open else '>='} {lo:g}, got {v:g}")
+        if hi is not None and (v >= hi if hi_open else v > hi):
+            raise self.fail(field, f"must be {'<' if hi_open else '<='} {hi:g}, got {v:g}")
+        if lo == 0 and lo_open and not float(np.float32(v)) > 0:
+            raise self.fail(field, f"must be > 0 in float32, got {v:g} (rounds to 0)")
+        return v
+
+    def integer(self, value: Any, field: str, lo: int, hi: int) -> int:
+        if isinstance(value, bool) or not isinstance(value, int):
+            raise self.fail(field, f"must be an integer, got {_tname(value)} {_short(value)}")
+        if not lo <= value <= hi:
+            raise self.fail(field, f"must lie in {lo}..{hi}, got {_short(value)}")
+        return int(value)
+
+    def vec3(self, value: Any, field: str) -> tuple[float, float, float]:
+        if not isinstance(value, list) or len(value) != 3:
+            raise self.fail(field, f"must be an array of 3 numbers [x, y, z], got {_short(value)}")
+        return tuple(self.number(v, f"{field}[{i}]") for i, v in enumerate(value))
+
+    def string(self, value: Any, field: str, choices: tuple[str, ...] | None = None) -> str:
+        if not isinstance(value, str):
+            raise self.fail(field, f"must be a string, got {_tname(value)} {_short(value)}")
+        if choices is not None and value not in choices:
+            raise self.fail(field, f"must be one of {', '.join(repr(c) for c in choices)}, got {_short(value)}")
+        return value
+
+    def boolean(self, value: Any, field: str) -> bool:
+        if not isinstance(value, bool):
+            raise self.fail(field, f"must be true or false, got {_tname(value)} {_short(value)}")
+        return value
+
+
+def _read_document(f: _File, p: Path) -> dict:
+    if not p.is_file():
+        raise f.fail("(file)", "no such scenario file" if not p.exists() else "not a regular file")
+    try:
+        raw = p.read_bytes()
+    except OSError as e:
+        raise f.fail("(file)", f"cannot be read ({e.strerror or e})") from None
+    try:
+        text = raw.decode("utf-8")
+    except UnicodeDecodeError as e:
+        raise f.fail("(encoding)", f"not UTF-8 text (byte 0x{raw[e.start]:02x} at offset {e.start})") from None
+    try:
+        return tomllib.loads(text)
+    except tomllib.TOMLDecodeError as e:
+        raise f.fail("(syntax)", f"not valid TOML: {_cut(str(e), 120)}") from None
+
+
+def _read_grid_arrays(f: _File, t: dict, base: Path, units: str, fmt: str):
+    """``x, y, z`` (float64) of the grid file named by ``terrain.file``, in the file's units."""
+    name = f.string(t["file"], "terrain.file")
+    if name.startswith("matplotlib:"):
+        import matplotlib.cbook as cbook
+
+        try:
+            file = Path(cbook.get_sample_data(name.split(":", 1)[1], asfileobj=False))
+        except Exception as e:  # noqa: BLE001 - reported with the field
+            raise f.fail("terrain.file", f"no matplotlib sample data {_short(name)} ({_short(str(e))})") from None
+    else:
+        file = base.parent / name
+    if not file.is_file():
+        raise f.fail("terrain.file", f"elevation file not found: {_short(str(file))}")
+    try:
+        with np.load(file, allow_pickle=False) as npz:
+            data = {k: np.asarray(npz[k]) for k in npz.files}
+    except Exception as e:  # noqa: BLE001 - reported with the field
+        raise f.fail("terrain.file", f"cannot read {_short(str(file))} as .npz ({_short(str(e))})") from None
+
+    def need(key: str) -> np.ndarray:
+        if key not in data:
+            raise f.fail("terrain.file", f"{_short(str(file))} has no array {key!r} (format {fmt!r} needs it; it has {_short(sorted(data))})")
+        a = data[key]
+        if not np.issubdtype(a.dtype, np.number):
+            raise f.fail("terrain.file", f"array {key!r} in {_short(str(file))} is not numeric")
+        if not np.all(np.isfinite(a)):
+            raise f.fail("terrain.file", f"array {key!r} in {_short(str(file))} has NaN or infinite values")
+        return a.astype(np.float64)
+
+    if fmt == "xyz":
+        return need("x"), need("y"), need("z")
+    return _matplotlib_dem(f, need, units)
+
+
+def _read_grid(f: _File, t: dict, base: Path, units: str) -> GridTerrain:
+    """A gridded terrain from an .npz file (path relative to the scenario file), checked as
+    the model will hold it: in float32, after scaling."""
+    fmt = f.string(t.get("format", "xyz"), "terrain.format", ("xyz", "matplotlib"))
+    xy_scale = f.number(t.get("xy_scale", 1.0), "terrain.xy_scale", lo=0, lo_open=True)
+    z_scale = f.number(t.get("z_scale", 1.0), "terrain.z_scale", lo=0, lo_open=True)
+    x, y, z = _read_grid_arrays(f, t, base, units, fmt)
+    if x.ndim != 1 or y.ndim != 1 or x.size < 2 or y.size < 2:
+        raise f.fail("terrain.file", f"x and y must be 1-D with at least 2 nodes, got shapes {x.shape}, {y.shape}")
+    if z.shape != (y.size, x.size):
+        raise f.fail("terrain.file", f"z must have shape (len(y), len(x)) = {(y.size, x.size)}, got {z.shape}")
+    scaled = {"x": x * xy_scale, "y": y * xy_scale, "z": z * z_scale}
+    for key, a in scaled.items():
+        field = "terrain.z_scale" if key == "z" else "terrain.xy_scale"
+        if not np.all(np.abs(a) <= MAX_MAGNITUDE):
+            raise f.fail(field, f"scaled {key} reaches {np.max(np.abs(a)):g}, beyond +-{MAX_MAGNITUDE:g}")
+    for key in ("x", "y"):
+        a32 = scaled[key].astype(np.float32)
+        if not np.all(np.diff(a32) > 0):
+            k = int(np.argmax(np.diff(a32) <= 0))
+            raise f.fail("terrain.file", f"{key} must be strictly increasing in float32 after scaling, but "
+                                         f"{key}[{k + 1}] = {a32[k + 1]:.9g} <= {key}[{k}] = {a32[k]:.9g}")
+    try:
+        return grid(scaled["x"], scaled["y"], scaled["z"])
+    except ValueError as e:  # the terrain's own checks, should any remain
+        raise f.fail("terrain.file", _cut(str(e), 120)) from None
+
+
+def _matplotlib_dem(f: _File, need: Any, units: str):
+    """Matplotlib's sample DEM layout (``jacksboro_fault_dem.npz``): ``elevation`` rows from
+    north to south, spacing ``dx``, ``dy`` in degrees, elevations in metres. The spacing is
+    converted to metres as matplotlib's hill-shading example does (``dy = 111200 dy``,
+    ``dx = 111200 dx cos(ymin)``); rows are flipped so that y increases northwards from the
+    southern edge; x increases eastwards from the western edge; km scenarios get km."""
+    elev = need("elevation")
+    if elev.ndim != 2:
+        raise f.fail("terrain.file", f"elevation must be 2-D, got shape {elev.shape}")
+    dx, dy, ymin = float(need("dx")), float(need("dy")), float(need("ymin"))
+    if not (dx > 0 and dy > 0):
+        raise f.fail("terrain.file", f"dx and dy must be > 0, got {dx:g}, {dy:g}")
+    dy_m = 111200.0 * dy
+    dx_m = 111200.0 * dx * math.cos(math.radians(ymin))
+    to_units = 1e-3 if units == "km" else 1.0
+    ny, nx = elev.shape
+    x = np.arange(nx) * dx_m * to_units
+    y = np.arange(ny) * dy_m * to_units
+    return x, y, elev[::-1] * to_units
+
+
+def _read_header(f: _File, doc: dict, p: Path) -> dict:
+    out = {
+        "name": f.string(doc.get("name", p.stem), "name"),
+        "constraint_model": f.string(doc.get("constraint_model", "safe"), "constraint_model", CONSTRAINT_MODELS),
+        "literal_g3": f.boolean(doc.get("literal_g3", False), "literal_g3"),
+        "units": f.string(doc.get("units", "km"), "units", _UNITS),
+        "origin": None,
+    }
+    if "origin" in doc:
+        o = f.table(doc["origin"], "origin", "origin")
+        lim = ORIGIN_LAT_LIMIT
+        out["origin"] = (f.number(o["lat"], "origin.lat", lo=-lim, hi=lim),
+                         f.number(o["lon"], "origin.lon", lo=-180, hi=180),
+                         f.number(o.get("alt", 0.0), "origin.alt"))
+    return out
+
+
+def _read_path_and_box(f: _File, doc: dict) -> dict:
+    pa = f.table(doc["path"], "path", "path")
+    out = {
+        "start": f.vec3(pa["start"], "path.start"),
+        "end": f.vec3(pa["end"], "path.end"),
+        "n_waypoints": f.integer(pa.get("n_waypoints", 20), "path.n_waypoints", 3, MAX_WAYPOINTS),
+        "n_samples": f.integer(pa.get("n_samples", 5), "path.n_samples", 1, MAX_SAMPLES),
+        "n_samples_safe": f.integer(pa.get("n_samples_safe", 20), "path.n_samples_safe", 1, MAX_SAMPLES),
+    }
+    b = f.table(doc["bounds"], "bounds", "bounds")
+    lower, upper = f.vec3(b["lower"], "bounds.lower"), f.vec3(b["upper"], "bounds.upper")
+    for i, ax in enumerate("xyz"):
+        if not lower[i] < upper[i]:
+            raise f.fail(f"bounds.upper[{i}]", f"{ax}: upper {upper[i]:g} must be > lower {lower[i]:g}")
+    out.update(lower=lower, upper=upper)
+    return out
+
+
+def _read_limits(f: _File, doc: dict) -> dict:
+    li = f.table(doc["limits"], "limits", "limits")
+    out = {
+        "h_min": f.number(li["h_min"], "limits.h_min", lo=0),
+        "theta_max_deg": f.number(li["theta_max_deg"], "limits.theta_max_deg", lo=0, hi=180,
+                                  lo_open=True, hi_open=True),
+        "alpha_max_deg": f.number(li["alpha_max_deg"], "limits.alpha_max_deg", lo=0, hi=90,
+                                  lo_open=True, hi_open=True),
+        "l_min": f.number(li["l_min"], "limits.l_min", lo=0),
+        "l_max": f.number(li["l_max"], "limits.l_max", lo=0, lo_open=True),
+    }
+    if not out["l_max"] > out["l_min"]:
+        raise f.fail("limits.l_max", f"must be > l_min = {out['l_min']:g}, got {out['l_max']:g}")
+    return out
+
+
+def _read_terrain(f: _File, doc: dict, p: Path, units: str) -> AnalyticTerrain | GridTerrain:
+    te = doc["terrain"]
+    if not isinstance(te, dict):
+        raise f.fail("terrain", f"must be a table, got {_tname(te)}")
+    if "type" not in te:
+        raise f.fail("terrain.type", "missing required key (\"peaks\" or \"grid\")")
+    kind = f.string(te.get("type"), "terrain.type", ("peaks", "grid"))
+    f.table(te, "terrain", f"terrain.{kind}")
+    if kind == "grid":
+        return _read_grid(f, te, p, units)
+    pk = te["peaks"]
+    if not isinstance(pk, list) or not pk:
+        raise f.fail("terrain.peaks", "must be a non-empty array of tables [[terrain.peaks]]")
+    cols: dict[str, list[float]] = {k: [] for k in ("h", "o1", "o2", "L1", "L2")}
+    for i, row in enumerate(pk):
+        fld = f"terrain.peaks[{i}]"
+        row = f.table(row, fld, "peak")
+        for k in cols:
+            lo_open = k in ("L1", "L2")
+            cols[k].append(f.number(row[k], f"{fld}.{k}", lo=0 if lo_open else None, lo_open=lo_open))
+    return analytic(**cols)
+
+
+def _read_zones(f: _File, doc: dict) -> list[tuple[float, float, float]]:
+    zl = doc.get("zones", [])
+    if not isinstance(zl, list):
+        raise f.fail("zones", f"must be an array of tables [[zones]], got {_tname(zl)}")
+    zones = []
+    for i, z in enumerate(zl):
+        fld = f"zones[{i}]"
+        z = f.table(z, fld, "zone")
+        zones.append((f.number(z["x"], f"{fld}.x"), f.number(z["y"], f"{fld}.y"),
+                      f.number(z["r"], f"{fld}.r", lo=0, lo_open=True)))
+    return zones
+
+
+def _check_endpoints(f: _File, s: dict, zones: list, ter: Any) -> None:
+    """Start and end: inside the box, outside every zone, far enough apart; the start above
+    the ground (the launch point is exempt from h_min), the end at least h_min above it."""
+    lower, upper = s["lower"], s["upper"]
+    for key in ("start", "end"):
+        pt = s[key]
+        for i, ax in enumerate("xyz"):
+            if not lower[i] <= pt[i] <= upper[i]:
+                raise f.fail(f"path.{key}", f"{ax} = {pt[i]:g} is outside the bounds [{lower[i]:g}, {upper[i]:g}]")
+        for i, (zx, zy, zr) in enumerate(zones):
+            dist = math.hypot(pt[0] - zx, pt[1] - zy)
+            if dist < zr:
+                raise f.fail(f"path.{key}", f"lies inside no-fly zone zones[{i}] (distance {dist:g} from its centre < radius {zr:g})")
+    why = separation_problem(s["start"], s["end"], lower, upper)
+    if why:
+        raise f.fail("path.end", why)
+    g_start = float(height(s["start"][0], s["start"][1], ter))
+    g_end = float(height(s["end"][0], s["end"][1], ter))
+    if s["start"][2] < g_start:
+        raise f.fail("path.start", f"z = {s['start'][2]:g} is below the ground ({g_start:.6g} there)")
+    if s["end"][2] - g_end < s["h_min"]:
+        raise f.fail("path.end", f"z = {s['end'][2]:g} is less than h_min = {s['h_min']:g} above the ground ({g_end:.6g} there)")
+
+
+def load(path: Any) -> Scenario:
+    """Read a scenario file (TOML); the format is in ``docs/scenario-files.md``.
+
+    A file's constraint model is ``"safe"`` unless it says ``constraint_model = "paper"``.
+    Angles are in degrees in the file (radians in the returned :class:`Scenario`).
+
+    Raises:
+      ScenarioError: the file is missing, unreadable or malformed: the message names the
+        file, the field and what is wrong (quoted values cut to a readable length).
+    """
+    f = _File(path)
+    p = Path(path)
+    doc = _read_document(f, p)
+    f.table(doc, "", "")
+    s = _read_header(f, doc, p)
+    s.update(_read_path_and_box(f, doc))
+    s.update(_read_limits(f, doc))
+    ter = _read_terrain(f, doc, p, s["units"])
+    zones = _read_zones(f, doc)
+    _check_endpoints(f, s, zones, ter)
+    # The safe model bounds every leg by l_max: N_w - 1 legs must be able to span the trip.
+    span = math.dist(s["start"], s["end"])
+    if s["constraint_model"] == "safe" and (s["n_waypoints"] - 1) * s["l_max"] < span:
+        raise f.fail("limits.l_max", f"{s['n_waypoints'] - 1} legs of at most {s['l_max']:g} cannot span the {span:.6g} from start to end (raise l_max or path.n_waypoints)")
+    return make(terrain=ter, zones=zones, **s)
