@@ -66,6 +66,12 @@ def _cut(text: str, limit: int = _QUOTE) -> str:
     return text if len(text) <= limit else text[: limit - 3] + "..."
 
 
+def _qpath(path: Any) -> str:
+    """A quoted file name; a long one keeps its end, where the file's own name is."""
+    text = repr(str(path))
+    return text if len(text) <= 200 else "'..." + text[-196:]
+
+
 def _short(value: Any) -> str:
     """``repr(value)``, cut: a message quotes what the user wrote, but not 50 MB of it."""
     return _cut(repr(value))
@@ -80,7 +86,7 @@ class _File:
     """Typed access to a parsed TOML document, raising ScenarioError with file and field."""
 
     def __init__(self, path: Any) -> None:
-        self.path = _cut(str(path), 200)
+        self.path = _qpath(path)[1:-1]
 
     def fail(self, field: str, what: str) -> ScenarioError:
         return ScenarioError(f"{self.path}: {field}: {what}")
@@ -122,8 +128,10 @@ class _File:
     def integer(self, value: Any, field: str, lo: int, hi: int) -> int:
         if isinstance(value, bool) or not isinstance(value, int):
             raise self.fail(field, f"must be an integer, got {_tname(value)} {_short(value)}")
-        if not lo <= value <= hi:
-            raise self.fail(field, f"must lie in {lo}..{hi}, got {_short(value)}")
+        if value < lo:
+            raise self.fail(field, f"must be >= {lo}, got {_short(value)}")
+        if value > hi:
+            raise self.fail(field, f"must be <= {hi}, got {_short(value)}")
         return int(value)
 
     def vec3(self, value: Any, field: str) -> tuple[float, float, float]:
@@ -174,21 +182,21 @@ def _read_grid_arrays(f: _File, t: dict, base: Path, units: str, fmt: str):
     else:
         file = base.parent / name
     if not file.is_file():
-        raise f.fail("terrain.file", f"elevation file not found: {_short(str(file))}")
+        raise f.fail("terrain.file", f"elevation file not found: {_qpath(file)}")
     try:
         with np.load(file, allow_pickle=False) as npz:
             data = {k: np.asarray(npz[k]) for k in npz.files}
     except Exception as e:  # noqa: BLE001 - reported with the field
-        raise f.fail("terrain.file", f"cannot read {_short(str(file))} as .npz ({_short(str(e))})") from None
+        raise f.fail("terrain.file", f"cannot read {_qpath(file)} as .npz ({_short(str(e))})") from None
 
     def need(key: str) -> np.ndarray:
         if key not in data:
-            raise f.fail("terrain.file", f"{_short(str(file))} has no array {key!r} (format {fmt!r} needs it; it has {_short(sorted(data))})")
+            raise f.fail("terrain.file", f"{_qpath(file)} has no array {key!r} (format {fmt!r} needs it; it has {_short(sorted(data))})")
         a = data[key]
         if not np.issubdtype(a.dtype, np.number):
-            raise f.fail("terrain.file", f"array {key!r} in {_short(str(file))} is not numeric")
+            raise f.fail("terrain.file", f"array {key!r} in {_qpath(file)} is not numeric")
         if not np.all(np.isfinite(a)):
-            raise f.fail("terrain.file", f"array {key!r} in {_short(str(file))} has NaN or infinite values")
+            raise f.fail("terrain.file", f"array {key!r} in {_qpath(file)} has NaN or infinite values")
         return a.astype(np.float64)
 
     if fmt == "xyz":
@@ -216,8 +224,8 @@ def _read_grid(f: _File, t: dict, base: Path, units: str) -> GridTerrain:
         a32 = scaled[key].astype(np.float32)
         if not np.all(np.diff(a32) > 0):
             k = int(np.argmax(np.diff(a32) <= 0))
-            raise f.fail("terrain.file", f"{key} must be strictly increasing in float32 after scaling, but "
-                                         f"{key}[{k + 1}] = {a32[k + 1]:.9g} <= {key}[{k}] = {a32[k]:.9g}")
+            raise f.fail("terrain.file", f"{key} must be strictly increasing, but {key}[{k + 1}] = {a32[k + 1]:.9g}"
+                                         f" <= {key}[{k}] = {a32[k]:.9g} (in float32, after scaling)")
     try:
         return grid(scaled["x"], scaled["y"], scaled["z"])
     except ValueError as e:  # the terrain's own checks, should any remain

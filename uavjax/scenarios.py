@@ -265,7 +265,7 @@ def check_model(model: Any) -> str:
     place the constraint-model names are checked)."""
     if not isinstance(model, str) or model not in CONSTRAINT_MODELS:
         shown = repr(model) if len(repr(model)) <= 40 else repr(model)[:37] + "..."
-        raise ValueError(f"constraint model must be one of {', '.join(map(repr, CONSTRAINT_MODELS))}, got {shown}")
+        raise ValueError(f"constraint_model must be one of {', '.join(map(repr, CONSTRAINT_MODELS))}, got {shown}")
     return model
 
 
