@@ -26,7 +26,7 @@ What it measures (one process, compile time always apart from run time):
    finish is reported as such, with what it reached).
 4. **Compile time and the persistent cache**: a fresh process with an empty
    ``UAVJAX_CACHE_DIR`` and a second process with the cache warm, both through
-   ``uavjax.run._enable_compilation_cache`` as the CLI does.
+   ``uavjax.provenance.enable_compilation_cache`` as the CLI does.
 
 Writes ``<out>/<label>.json``, ``<out>/<label>.md`` and ``<out>/<label>-scaling.png``
 (label: ``cpu-<n>core`` or the accelerator's name; ``--quick`` writes to a temporary folder
@@ -379,9 +379,9 @@ def worker_compile(runs: int, gens: int) -> None:
     """Compile (and run) one configuration with the CLI's persistent cache."""
     t0 = time.perf_counter()
     import uavjax
-    import uavjax.run
+    import uavjax.provenance
 
-    uavjax.run._enable_compilation_cache()
+    uavjax.provenance.enable_compilation_cache()
     t_import = time.perf_counter() - t0
     r = uavjax.optimize(SCENARIO, "ansga3-pps", pop_size=POP, generations=gens, runs=runs, seed=0)
     print(json.dumps({"import_s": t_import, "compile_s": r.compile_time, "run_s": r.run_time,
@@ -651,7 +651,7 @@ def markdown(rec: dict) -> str:
         L += ["## Compile time and the persistent cache", "",
               f"`ansga3-pps`, {cc['runs']} runs x {POP}, {cc['generations']} generations (the scan "
               "length is part of the compiled program), each in a fresh process through "
-              "`uavjax.run._enable_compilation_cache` with `UAVJAX_CACHE_DIR` in a temporary folder.", "",
+              "`uavjax.provenance.enable_compilation_cache` with `UAVJAX_CACHE_DIR` in a temporary folder.", "",
               "| process | compile (s) | import (s) | whole process (s) |", "|---|---|---|---|"]
         for name in ("cold", "warm"):
             v = cc.get(name, {})
@@ -809,9 +809,9 @@ def main() -> None:
         # Later rounds load their executables from a persistent cache (compile reported apart).
         cache = tempfile.mkdtemp(prefix="uavjax-bench-main-cache-")
         os.environ["UAVJAX_CACHE_DIR"] = cache
-        import uavjax.run
+        import uavjax.provenance
 
-        uavjax.run._enable_compilation_cache()
+        uavjax.provenance.enable_compilation_cache()
         rec["sweeps"], rec["floor"] = sweeps(cfg, a.skip_pymoo)
         save()
     if not a.skip_compile:

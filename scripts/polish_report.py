@@ -31,7 +31,7 @@ def main() -> int:
     from uavjax import scenarios
     from uavjax.api import with_model
     from uavjax.polish import polish
-    from uavjax.run import git_commit, machine, versions
+    from uavjax.provenance import git_commit, machine, versions
 
     report = {"command": "python scripts/polish_report.py " + " ".join(sys.argv[1:]),
               "versions": versions(), "machine": machine(), "git_commit": git_commit(),
@@ -76,7 +76,7 @@ def main() -> int:
               f"{line['certified_before']} -> {line['certified_after']}", flush=True)
     report["wall_s"] = time.perf_counter() - t0
     if args.out:
-        from uavjax.run import atomic_write_json
+        from uavjax.provenance import atomic_write_json
 
         atomic_write_json(args.out, report)
     return 0

@@ -18,7 +18,7 @@ import sys
 import time
 
 import uavjax
-from uavjax.run import git_commit, machine, versions
+from uavjax.provenance import git_commit, machine, versions
 
 
 def main() -> int:

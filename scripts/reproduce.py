@@ -114,9 +114,9 @@ def configurations(only: list[str] | None, readings: list[str]) -> list[dict[str
 # --------------------------------------------------------------------------- one configuration
 
 def _worker_init() -> None:
-    from uavjax.run import _enable_compilation_cache
+    from uavjax.provenance import enable_compilation_cache
 
-    _enable_compilation_cache()
+    enable_compilation_cache()
 
 
 def _scenario(cfg: dict[str, str]):
@@ -140,15 +140,10 @@ def run_config(cfg: dict[str, str], runs: int, generations: int, pop_size: int, 
     """Run one configuration, analyse it, write ``runs/<key>.npz`` then ``runs/<key>.json``
     (the JSON last: its presence marks the configuration done). Returns the summary."""
     from uavjax.algorithms.uav import UAVProblem
+    from uavjax.analysis import analyse, hv_stats
     from uavjax.api import optimize
-    from uavjax.run import (
-        Progress,
-        analyse,
-        atomic_write_json,
-        atomic_write_npz,
-        git_commit,
-        hv_stats,
-    )
+    from uavjax.provenance import atomic_write_json, atomic_write_npz, git_commit
+    from uavjax.run import Progress
 
     t_wall = time.perf_counter()
     scen = _scenario(cfg)
@@ -1123,7 +1118,13 @@ def main(argv: list[str] | None = None) -> int:
     summaries, fig9 = run_all(cfgs, args, want_fig9)
     summaries = {c["key"]: summaries[c["key"]] for c in cfgs}
 
-    from uavjax.run import atomic_write_bytes, atomic_write_json, git_commit, machine, versions
+    from uavjax.provenance import (
+        atomic_write_bytes,
+        atomic_write_json,
+        git_commit,
+        machine,
+        versions,
+    )
 
     # The record of the invocation that ran the configurations: this one, unless it only
     # reused them (``--resume``), in which case the earlier provenance's record carries over.

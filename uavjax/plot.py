@@ -10,7 +10,6 @@ picture costs a few ten thousand terrain evaluations.
 from __future__ import annotations
 
 import os
-import tempfile
 from collections.abc import Sequence
 from typing import Any
 
@@ -387,16 +386,35 @@ _KEY_LABELS = {
 }
 
 
+def _mark_first_feasible(axes: list, first_feasible: Sequence[int | None]) -> None:
+    """A tick on every panel's top edge at each run's first feasible generation, and a
+    dashed line at their median (runs that never held a feasible member are left out)."""
+    gens = np.asarray([g for g in first_feasible if g is not None], float)
+    if gens.size == 0:
+        axes[0].text(0.99, 0.97, "no run held a feasible member", transform=axes[0].transAxes,
+                     ha="right", va="top", fontsize=8, color="#b03a2e")
+        return
+    med = float(np.median(gens))
+    for i, a in enumerate(axes):
+        a.axvline(med, color="#b03a2e", ls="--", lw=1.2,
+                  label=f"first feasible, median (gen {med:g})" if i == 0 else None)
+        a.plot(gens, np.ones_like(gens), "v", color="#b03a2e", ms=5, clip_on=False,
+               transform=a.get_xaxis_transform(), label="first feasible, per run" if i == 0 else None)
+
+
 def plot_convergence(
     history: dict,
     keys: Sequence[str] = ("hv", "feasible_ratio", "epsilon"),
     ax: Any = None,
     title: str | None = None,
+    first_feasible: Sequence[int | None] | None = None,
 ) -> Any:
     """Median and inter-quartile band over runs, per generation, of each ``history[key]``
     (``(runs, gens)`` or ``(gens,)``; extra trailing axes are averaged). Keys absent from
     ``history`` are skipped. If ``history["push"]`` (``(runs, gens)`` bool, the PPS push
     stage) is present, the generations where most runs are still pushing are shaded.
+    ``first_feasible`` (per run, the first generation that held a feasible member, ``None``
+    for never; :func:`uavjax.analysis.first_feasible`) is marked on every panel.
 
     One panel per key; ``ax`` (a single axes or a sequence of them) is used only when it
     matches the number of panels.
@@ -438,6 +456,9 @@ def plot_convergence(
         a.grid(alpha=0.3)
         if a is axes[0] or v.shape[0] == 1:
             a.legend(fontsize=8, loc="best")
+    if first_feasible is not None:
+        _mark_first_feasible(axes, first_feasible)
+    axes[0].legend(fontsize=8, loc="best")
     axes[-1].set_xlabel("generation")
     n_runs = np.asarray(history[keys[0]]).shape[0] if np.asarray(history[keys[0]]).ndim > 1 else 1
     axes[0].set_title(title or f"convergence over {n_runs} run{'s' if n_runs != 1 else ''}")
@@ -449,19 +470,15 @@ def save(fig: Any, path: str | os.PathLike, dpi: int = 120) -> str:
 
     The format follows the file's extension (PNG by default). Returns the path.
     """
+    import io
+
+    from uavjax.provenance import atomic_write_bytes
+
     path = os.fspath(path)
-    folder = os.path.dirname(os.path.abspath(path))
-    os.makedirs(folder, exist_ok=True)
     ext = os.path.splitext(path)[1].lstrip(".").lower() or "png"
-    fd, tmp = tempfile.mkstemp(prefix=".tmp-", suffix="." + ext, dir=folder)
-    os.close(fd)
+    buf = io.BytesIO()
     try:
-        fig.savefig(tmp, dpi=dpi, format=ext)
-        os.replace(tmp, path)
-    except BaseException:
-        if os.path.exists(tmp):
-            os.unlink(tmp)
-        raise
+        fig.savefig(buf, dpi=dpi, format=ext)
     finally:
         plt.close(fig)
-    return path
+    return atomic_write_bytes(path, buf.getvalue())

@@ -1,125 +1,476 @@
-"""``python -m uavjax.run SCENARIO``: independent optimisation runs, a statistics table, the knee
-path drawn and exported.
+"""``python -m uavjax.run SCENARIO``: independent optimisation runs, a statistics table, and the
+certified knee path drawn and exported.
 
-Exit status: 0 on success, 2 on bad input (a one-line message, no traceback), 130 when
-interrupted (the checkpoint of the last finished chunk stays in the output folder; continue
-with ``--resume DIR``).
+Exit status: 0 on success; 2 on bad input (one line on stderr, no traceback); 130 when
+interrupted (the sweep's last checkpoint stays in ``OUT.partial``; continue with
+``--resume OUT``).
+
+Every argument, the scenario and the output folder are checked before the first write and
+before anything is compiled. A run writes into ``OUT.partial`` beside ``OUT`` and renames it
+into place when everything is written: a failed command leaves ``OUT`` as it was, and a
+finished folder never mixes files of two runs.
 """
 
 from __future__ import annotations
 
 import argparse
-import functools
-import json
 import os
-import platform
 import sys
-import tempfile
 import time
 from typing import Any
 
 import numpy as np
 
+from uavjax.run_folder import FolderError, RunFolder, open_resume
+
 EXIT_USAGE = 2
+#: The longest error line printed (a quoted value inside it is cut before that).
+_MAX_LINE = 400
+#: Flags that define the sweep: on ``--resume`` they are refused when they differ from the
+#: saved run (the checkpoint belongs to those settings).
+SWEEP_FLAGS = ("scenario", "algorithm", "runs", "generations", "pop_size", "seed", "literal_g3",
+               "local_rate")
+_MODEL_FLAGS = ("model", "paper_model", "safe")
+#: Flags that only change what is done with the finished sweep: on ``--resume`` they apply.
+RESUME_FLAGS = ("export", "pick", "force", "polish", "no_plot", "quiet", "chunk")
+_FLAG = {"runs": "--runs", "pop_size": "--pop-size", "generations": "--generations",
+         "seed": "--seed", "chunk": "--chunk", "model": "--model", "scenario": "SCENARIO",
+         "algorithm": "--algorithm", "literal_g3": "--literal-g3", "local_rate": "--local-rate",
+         "export": "--export", "pick": "--pick", "force": "--force", "polish": "--polish",
+         "no_plot": "--no-plot", "quiet": "--quiet"}
+#: Algorithms that use the paper's preference-point mutation (and so take --local-rate).
+_LOCAL_RATE_ALGORITHMS = ("ansga3-pps", "ansga3-pm", "nsga2-pm", "ms-pm", "ansga3-pps-de",
+                          "ansga3-pps-knee")
 
 
 class UsageError(Exception):
     """Bad input from the user: printed as one line, exit status 2."""
 
 
-def _enable_compilation_cache() -> None:
-    import jax
+class _Parser(argparse.ArgumentParser):
+    """argparse that reports a bad argument in one line (its usage block is for --help)."""
 
-    cache = os.environ.get("UAVJAX_CACHE_DIR", os.path.join(os.path.expanduser("~"), ".cache", "uavjax", "xla"))
+    def error(self, message: str):
+        raise UsageError(f"{message} (see --help)")
+
+
+def _cut(text: str, limit: int = 60) -> str:
+    return text if len(text) <= limit else text[: limit - 3] + "..."
+
+
+def _int(text: str) -> int:
     try:
-        os.makedirs(cache, exist_ok=True)
-        jax.config.update("jax_compilation_cache_dir", cache)
-        jax.config.update("jax_persistent_cache_min_compile_time_secs", 0.5)
-        jax.config.update("jax_persistent_cache_min_entry_size_bytes", 0)
-    except Exception:  # noqa: BLE001 - the cache is an optimisation only
-        pass
+        return int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"not an integer: {_cut(repr(text))}") from None
 
 
-def atomic_write_bytes(path: str, data: bytes) -> None:
-    """Write ``data`` to ``path`` through a temporary file and ``os.replace``."""
-    directory = os.path.dirname(os.path.abspath(path))
-    os.makedirs(directory, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(dir=directory, prefix=".tmp-", suffix=os.path.basename(path))
+def _float(text: str) -> float:
     try:
-        with os.fdopen(fd, "wb") as fh:
-            fh.write(data)
-            fh.flush()
-            os.fsync(fh.fileno())
-        umask = os.umask(0)
-        os.umask(umask)
-        os.chmod(tmp, 0o666 & ~umask)  # mkstemp makes 0600; give the usual file mode
-        os.replace(tmp, path)
+        return float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"not a number: {_cut(repr(text))}") from None
+
+
+_RESUME_HELP = (
+    "continue the interrupted run whose output folder is DIR (its checkpoint is in DIR.partial). "
+    "With --resume, the flags that define the sweep (SCENARIO, --algorithm, --runs, "
+    "--generations, --pop-size, --seed, --model, --literal-g3, --local-rate) are refused if they "
+    "differ from the saved run's; --export, --pick, --force, --polish, --no-plot, --quiet and "
+    "--chunk apply to the resumed run. A scenario file changed since the run started is refused.")
+
+
+def build_parser() -> argparse.ArgumentParser:
+    p = _Parser(
+        prog="python -m uavjax.run",
+        description="Plan gliding-UAV paths with ANSGA-III-PPS (Shen et al. 2021) and its peers. "
+                    "The path shown and exported is the knee among the certified members of the "
+                    "median-HV run's final front.",
+    )
+    p.add_argument("scenario", nargs="?", help="built-in name (scenario1|2|3) or a .toml file")
+    p.add_argument("--list", action="store_true", help="list scenarios and algorithms, then exit")
+    p.add_argument("--algorithm", default="ansga3-pps")
+    p.add_argument("--runs", type=_int, default=30)
+    p.add_argument("--generations", type=_int, default=500)
+    p.add_argument("--pop-size", type=_int, default=100)
+    p.add_argument("--seed", type=_int, default=0, help="0..4294967295")
+    p.add_argument("--out", default=None, help="output folder (default results/runs/<scenario>-<algorithm>-<seed>/); "
+                   "replaced only by a complete run, and only if it is empty or a uavjax run folder")
+    p.add_argument("--no-plot", action="store_true")
+    p.add_argument("--quiet", action="store_true", help="no progress bar")
+    p.add_argument("--model", choices=("safe", "paper"), default=None,
+                   help="constraint model: 'safe' (the default; its feasible paths are certified by "
+                        "construction) or 'paper' (Formulas 5-11 as published); a scenario file's "
+                        "own constraint_model is used when this is not given")
+    p.add_argument("--paper-model", action="store_true", help="same as --model paper")
+    p.add_argument("--safe", action="store_true", help="same as --model safe")
+    p.add_argument("--literal-g3", action="store_true", help="the printed Formula 9 (hypothesis test)")
+    p.add_argument("--export", default=None, help="comma list of geojson,plan,waypoints")
+    p.add_argument("--pick", default="knee",
+                   help="which member to show and export: 'knee' or an index into the certified "
+                        "members of the median-HV run's front, ordered by f1 (0 = lowest f1)")
+    p.add_argument("--force", action="store_true",
+                   help="with no certified member, use the feasible front instead, and export even "
+                        "a path that certify rejects (each file then carries a warning)")
+    p.add_argument("--polish", action="store_true", help="refine the chosen path with optax")
+    p.add_argument("--resume", default=None, metavar="DIR", help=_RESUME_HELP)
+    p.add_argument("--chunk", type=_int, default=50, help="generations between checkpoints")
+    p.add_argument("--local-rate", type=_float, default=None,
+                   help="preference-point mutation draws per child / N_w (default 1.0; Table 3: 0.5)")
+    return p
+
+
+def _given(argv: list[str]) -> set[str]:
+    """The destinations of the flags actually present in ``argv``."""
+    p = build_parser()
+    for action in p._actions:
+        action.default = argparse.SUPPRESS
+    return set(vars(p.parse_args(argv)))
+
+
+def _model_of(args: argparse.Namespace) -> str | None:
+    """The one constraint model the flags ask for (``None``: the scenario's default)."""
+    asked = {v for v, on in ((args.model, args.model is not None), ("paper", args.paper_model),
+                             ("safe", args.safe)) if on}
+    if len(asked) > 1:
+        raise UsageError("--model: conflicting constraint models asked for (--model, --safe and "
+                         "--paper-model are one choice)")
+    return asked.pop() if asked else None
+
+
+def _check_flags(args: argparse.Namespace) -> list[str]:
+    """Every argument that can be checked without the scenario; returns the export formats."""
+    from uavjax import algorithms_list, api
+
+    if not args.scenario:
+        raise UsageError("give a scenario (scenario1, scenario2, scenario3 or a .toml file); --list shows them")
+    try:
+        api.check_sizes(args.runs, args.pop_size, args.generations, args.seed, args.chunk)
+    except api.InputError as e:
+        raise UsageError(f"{_FLAG[e.field]}: {e.what}") from None
+    if args.local_rate is not None and not 0 < args.local_rate <= 5:
+        raise UsageError(f"--local-rate: must be in (0, 5], got {args.local_rate:g}")
+    if args.local_rate is not None and args.algorithm not in _LOCAL_RATE_ALGORITHMS:
+        raise UsageError(f"--local-rate applies to the paper's mutation, not to {_cut(repr(args.algorithm))}")
+    if args.pick != "knee":
+        try:
+            k = int(args.pick)
+        except ValueError:
+            raise UsageError(f"--pick: must be 'knee' or an integer, got {_cut(repr(args.pick))}") from None
+        if not 0 <= k < args.pop_size:
+            raise UsageError(f"--pick: must lie in 0..{args.pop_size - 1} (a front has at most --pop-size members), got {k}")
+    from uavjax.export import FORMATS
+
+    formats = [s.strip() for s in (args.export or "").split(",") if s.strip()]
+    bad = [s for s in formats if s not in FORMATS]
+    if bad or (args.export is not None and not formats):
+        raise UsageError(f"--export: unknown format {_cut(repr(bad[0] if bad else args.export))}; valid: {', '.join(FORMATS)}")
+    if args.algorithm not in algorithms_list():
+        raise UsageError(f"--algorithm: unknown algorithm {_cut(repr(args.algorithm))}; valid: {', '.join(algorithms_list())}")
+    return formats
+
+
+def _load_scenario(name: str, model: str | None, literal_g3: bool):
+    """The scenario to plan on: built-ins under the safe model unless ``model`` says
+    otherwise, files under their own ``constraint_model`` unless ``model`` is given."""
+    from uavjax import scenarios
+    from uavjax.api import with_model
+
+    try:
+        if name.endswith(".toml"):
+            scen = scenarios.load(name)
+        else:
+            scen = scenarios.get(name, constraint_model="safe")
+        return scenarios.check(with_model(scen, model, True if literal_g3 else None))
+    except (ValueError, OSError) as e:
+        raise UsageError(str(e)) from None
+
+
+def _check_memory(args, scen) -> None:
+    from uavjax import api
+
+    try:
+        api.check_memory(args.runs, args.pop_size, args.generations, scen.n_var, scen)
+    except api.InputError as e:
+        flag = _FLAG.get(e.field, e.field)
+        raise UsageError(f"{flag}: {e.what}") from None
+
+
+def main(argv: list[str] | None = None) -> int:
+    argv = list(sys.argv[1:] if argv is None else argv)
+    try:
+        return _main(argv)
+    except (UsageError, FolderError) as e:
+        line = " ".join(str(e).split())
+        print(f"error: {_cut(line, _MAX_LINE)}", file=sys.stderr)
+        return EXIT_USAGE
+    except KeyboardInterrupt as e:
+        where = e.args[0] if e.args and isinstance(e.args[0], RunFolder) else None
+        if where is not None and where.has_checkpoint():
+            print(f"interrupted: the last checkpoint is in {where.partial}; continue with "
+                  f"--resume {where.out}", file=sys.stderr)
+        else:
+            print("interrupted before the first checkpoint; nothing to resume", file=sys.stderr)
+        return 130
+
+
+def _list() -> int:
+    from uavjax import algorithms_list, scenarios
+    from uavjax.engine import registry
+
+    print("scenarios: " + ", ".join(scenarios.names()))
+    print("algorithms:")
+    algorithms_list()  # registers the UAV compositions
+    for k, v in registry.describe().items():
+        print(f"  {k:18s} {v}")
+    return 0
+
+
+def _plan(argv: list[str]) -> tuple[argparse.Namespace, RunFolder, dict | None]:
+    """Parse and resolve the command: a fresh run's folder, or the saved run to resume with
+    the flags that apply to it."""
+    args = build_parser().parse_args(argv)
+    if args.list:
+        return args, None, None
+    if args.resume is None:
+        return args, None, None
+    given = _given(argv) - {"resume"}
+    folder, saved = open_resume(args.resume)
+    try:
+        resumed = build_parser().parse_args(saved["argv"])
+    except UsageError as e:
+        raise UsageError(f"{folder.partial}/settings.json: argv: {e}") from None
+    for key in sorted(given & set(SWEEP_FLAGS)):
+        if key == "scenario":
+            raise UsageError(f"--resume {folder.out}: give no SCENARIO; the run's own ({_cut(saved['scenario'], 80)}) is resumed")
+        if getattr(args, key) != getattr(resumed, key):
+            raise UsageError(f"--resume {folder.out}: {_FLAG[key]} {_cut(str(getattr(args, key)))} differs from the "
+                             f"saved run's {_cut(str(getattr(resumed, key)))}; the sweep's settings cannot change "
+                             f"(only {', '.join(_FLAG[k] for k in RESUME_FLAGS)} may)")
+    if "out" in given and os.path.abspath(args.out) != folder.out:
+        raise UsageError(f"--resume {folder.out}: --out cannot move a resumed run")
+    if given & set(_MODEL_FLAGS):
+        if _model_of(args) != _model_of(resumed):
+            raise UsageError(f"--resume {folder.out}: the constraint model cannot change on resume")
+    for key in given & set(RESUME_FLAGS):
+        setattr(resumed, key, getattr(args, key))
+    resumed.scenario = saved["scenario"]
+    resumed.resume = folder.out
+    return resumed, folder, saved
+
+
+def _main(argv: list[str]) -> int:
+    args, folder, saved = _plan(argv)
+    if args.list:
+        return _list()
+    model = _model_of(args)
+    formats = _check_flags(args)
+    scen = _load_scenario(args.scenario, model, args.literal_g3)
+    _check_memory(args, scen)
+    from uavjax.api import data_fingerprint
+
+    fingerprint = data_fingerprint(scen)
+    if folder is None:
+        label = os.path.splitext(os.path.basename(args.scenario))[0]
+        out = args.out or os.path.join("results", "runs", f"{label}-{args.algorithm}-{args.seed}")
+        folder = RunFolder.for_new_run(out)
+        folder.start({"argv": argv, "out": folder.out, "cwd": os.getcwd(),
+                      "scenario": _scenario_ref(args.scenario),
+                      "scenario_fingerprint": fingerprint,
+                      "sweep": dict({k: getattr(args, k) for k in SWEEP_FLAGS if k != "scenario"},
+                                    constraint_model=scen.constraint_model)})
+        args.argv = argv
+    else:
+        if saved.get("scenario_fingerprint") != fingerprint:
+            raise UsageError(f"--resume {folder.out}: the scenario {_cut(saved['scenario'], 80)} has changed since "
+                             f"the run started (data fingerprint {fingerprint}, saved {saved.get('scenario_fingerprint')}); "
+                             "start a new run")
+        args.argv = saved["argv"]
+    try:
+        return _run(args, scen, folder, formats, argv)
+    except KeyboardInterrupt:
+        raise KeyboardInterrupt(folder) from None
     except BaseException:
-        if os.path.exists(tmp):
-            os.unlink(tmp)
+        folder.discard_unless_resumable()
         raise
 
 
-def atomic_write_json(path: str, obj: Any) -> None:
-    atomic_write_bytes(path, (json.dumps(obj, indent=2, default=_json_default) + "\n").encode())
+def _scenario_ref(name: str) -> str:
+    """A built-in's name, or a file's absolute path (so a resume works from anywhere)."""
+    return os.path.abspath(name) if name.endswith(".toml") else name
 
 
-def atomic_write_npz(path: str, **arrays: np.ndarray) -> None:
-    import io
+def _run(args, scen, folder: RunFolder, formats: list[str], argv: list[str]) -> int:
+    from uavjax.algorithms.uav import UAVProblem
+    from uavjax.api import optimize
+    from uavjax.provenance import enable_compilation_cache
 
-    buf = io.BytesIO()
-    np.savez_compressed(buf, **arrays)
-    atomic_write_bytes(path, buf.getvalue())
+    enable_compilation_cache()
+    label = os.path.splitext(os.path.basename(args.scenario))[0]
+    problem = UAVProblem(scen)
+    bar = Progress(f"{label}/{args.algorithm}", enabled=not args.quiet)
+    t_wall = time.perf_counter()
+    t0 = folder.checkpoint_generation() if args.resume else 0
+    extra = {} if args.local_rate is None else {"local_rate": args.local_rate}
+    try:
+        result = optimize(problem, args.algorithm, pop_size=args.pop_size,
+                          generations=args.generations, runs=args.runs, seed=args.seed,
+                          progress=bar if not args.quiet else None, chunk=args.chunk,
+                          checkpoint_dir=folder.partial, resume=t0 > 0, **extra)
+    except (FileNotFoundError, ValueError) as e:
+        if args.resume:  # a checkpoint of other settings
+            raise UsageError(f"--resume {folder.out}: {e}") from None
+        raise
+    from uavjax import analysis
+
+    info = analysis.analyse(result, problem, result.run_time / max(args.generations - t0, 1))
+    print(analysis.format_table(label, args.algorithm, args.runs, info, result, scen.constraint_model))
+    chosen, note = _choose(args, result, info, problem)
+    polish_report = _polish(args, scen, chosen) if chosen is not None else None
+    if polish_report is not None and polish_report["accepted"]:
+        chosen = np.asarray(polish_report.pop("path"))
+    elif polish_report is not None:
+        polish_report.pop("path")
+    summary = _summary(args, label, scen, result, info, note, polish_report, t_wall)
+    _write_results(folder, result, info)
+    if formats:
+        summary["exported"] = _export(args, scen, folder, label, chosen, formats)
+    from uavjax.provenance import atomic_write_json
+
+    atomic_write_json(os.path.join(folder.partial, "summary.json"), summary)
+    if not args.no_plot:
+        _plots(folder.partial, scen, result, info, chosen)
+    folder.finish()
+    print(f"  wrote {folder.out}/")
+    return 0
 
 
-def _json_default(o: Any) -> Any:
-    if isinstance(o, np.ndarray):
-        return o.tolist()
-    if isinstance(o, (np.floating, np.integer, np.bool_)):
-        return o.item()
-    return str(o)
+def _choose(args, result, info, problem):
+    """The path handed out, and the one line that says why there is none."""
+    from uavjax.analysis import ChoiceError, choose_path
+
+    pick = args.pick if args.pick == "knee" else int(args.pick)
+    try:
+        chosen, note = choose_path(info, result, problem, pick, args.force)
+    except ChoiceError as e:
+        raise UsageError(f"--pick {e}") from None
+    m = info["median_run"]
+    if not info["front_certified"][m]:
+        why = "no feasible member" if not info["feasible"][m] else "no member of its front passes certify"
+        tail = ("; --force uses its uncertified knee" if info["feasible"][m] and not args.force else "")
+        print(f"  NOT CERTIFIED: the median-HV run (run {m}) has {why}: no certified path to show or export{tail}")
+        if chosen is not None:
+            print(f"  --force: showing run {m}'s uncertified {'knee' if pick == 'knee' else f'member {pick}'} "
+                  f"({_reasons(info['certificate_all'], (m, note['member']))})")
+    return chosen, note
 
 
-def versions() -> dict[str, str]:
-    import jax
-    import jaxlib
-    import matplotlib
-    import optax
+def _reasons(cert, index) -> str:
+    r = cert.reasons(index)
+    return "; ".join(r) if r else "no reason recorded"
 
-    import uavjax
 
+def _polish(args, scen, chosen) -> dict | None:
+    if not args.polish:
+        return None
+    from uavjax.polish import polish
+
+    pr = polish(chosen, scen)
+    print(f"  polish: f1 {pr.before_objectives[0]:.4f} -> {pr.after_objectives[0]:.4f}, "
+          f"f2 {pr.before_objectives[1]:.4f} -> {pr.after_objectives[1]:.4f}, "
+          f"cv {float(pr.before_cv):.4g} -> {float(pr.after_cv):.4g}: "
+          f"{'kept' if pr.accepted else 'rejected, original path kept'}")
     return {
-        "uavjax": uavjax.__version__,
-        "python": platform.python_version(),
-        "jax": jax.__version__,
-        "jaxlib": jaxlib.__version__,
-        "numpy": np.__version__,
-        "optax": optax.__version__,
-        "matplotlib": matplotlib.__version__,
+        "accepted": bool(pr.accepted),
+        "before": {"objectives": np.asarray(pr.before_objectives).tolist(), "cv": float(pr.before_cv)},
+        "after": {"objectives": np.asarray(pr.after_objectives).tolist(), "cv": float(pr.after_cv)},
+        "path": np.asarray(pr.path),
     }
 
 
-def machine() -> dict[str, Any]:
-    import jax
+def _summary(args, label, scen, result, info, note, polish_report, t_wall) -> dict[str, Any]:
+    from uavjax.analysis import hv_stats
+    from uavjax.provenance import git_commit, machine, versions
 
     return {
-        "platform": platform.platform(),
-        "processor": platform.processor() or platform.machine(),
-        "cpu_count": os.cpu_count(),
-        "devices": [str(d) for d in jax.devices()],
+        "command": "python -m uavjax.run " + " ".join(args.argv),
+        "scenario": label,
+        "constraint_model": scen.constraint_model,
+        "feasible_means": ("certified by construction" if scen.constraint_model == "safe"
+                           else "feasible under the paper's sampled model (not certified)"),
+        "literal_g3": scen.literal_g3,
+        "algorithm": args.algorithm,
+        "settings": result.settings,
+        "versions": versions(),
+        "machine": machine(),
+        "git_commit": git_commit(),
+        "per_run": {
+            "hv": info["hv"].tolist(),
+            "feasible": info["feasible"].tolist(),
+            "front_certified": info["front_certified"].tolist(),
+            "knee_objectives": info["knee_objectives"].tolist(),
+            "knee_certified": info["knee_certified"].tolist(),
+            "certified_knee_index": info["certified_knee_index"].tolist(),
+            "first_feasible_generation": info["first_feasible"]["generation"],
+            "first_feasible_wall_s": info["first_feasible"]["wall_s"],
+        },
+        "hv_stats": hv_stats(info["hv"], info["feasible"]),
+        "feasible_runs": int(info["feasible"].sum()),
+        "certified_runs": int(info["front_certified"].sum()),
+        "certified_knees": int(info["knee_certified"].sum()),
+        "front_certified_share": info["front_certified_share"],
+        "median_run": info["median_run"],
+        "chosen": note,
+        "polish": polish_report,
+        "timings": {"compile_s": result.compile_time, "run_s": result.run_time,
+                    "wall_s": time.perf_counter() - t_wall},
     }
 
 
-def git_commit() -> str | None:
-    import subprocess
+def _write_results(folder: RunFolder, result, info) -> None:
+    from uavjax.provenance import atomic_write_npz
+
+    atomic_write_npz(os.path.join(folder.partial, "populations.npz"), decisions=result.decisions,
+                     objectives=result.objectives, constraints=result.constraints, cv=result.cv,
+                     knee_index=info["knee_index"], hv=info["hv"],
+                     certified_knee_index=info["certified_knee_index"],
+                     **{f"history_{k}": v for k, v in result.history.items()})
+
+
+def _export(args, scen, folder: RunFolder, label: str, chosen, formats: list[str]) -> list[str]:
+    if chosen is None:
+        raise UsageError("--export: no certified path in the median-HV run (see the NOT CERTIFIED line); "
+                         "nothing written (--force exports the uncertified knee)")
+    from uavjax import export as uav_export
 
     try:
-        here = os.path.dirname(os.path.abspath(__file__))
-        out = subprocess.run(["git", "rev-parse", "HEAD"], cwd=here, capture_output=True,
-                             text=True, timeout=5)
-        return out.stdout.strip() or None
-    except Exception:  # noqa: BLE001
-        return None
+        files = uav_export.export(chosen, scen, folder.partial, formats=tuple(formats), force=args.force,
+                                  stem=f"{label}-{args.algorithm}")
+    except uav_export.ExportRefused as e:
+        raise UsageError(f"--export: {e}; nothing written") from None
+    names = [os.path.join(folder.out, os.path.basename(f)) for f in files]
+    print("  exported: " + ", ".join(names))
+    return names
+
+
+def _plots(out, scen, result, info, chosen) -> None:
+    from uavjax import plot
+
+    if chosen is not None:
+        plot.save(plot.plot_top(scen, chosen), os.path.join(out, "knee_top.png"))
+        plot.save(plot.plot_side(scen, chosen), os.path.join(out, "knee_side.png"))
+        plot.save(plot.plot_clearance(scen, chosen), os.path.join(out, "knee_clearance.png"))
+        plot.save(plot.plot_3d(scen, chosen), os.path.join(out, "knee_3d.png"))
+    m = info["median_run"]
+    knee = np.where(info["certified_knee_index"] >= 0, info["certified_knee_index"], info["knee_index"])
+    plot.save(plot.plot_front(result.objectives, info["front_mask"], knee_index=knee),
+              os.path.join(out, "fronts.png"))
+    if result.history:
+        marks = info["first_feasible"]["generation"]
+        plot.save(plot.plot_convergence(result.history, first_feasible=marks,
+                                        title=f"convergence over {len(marks)} run{'s' if len(marks) != 1 else ''}"
+                                              f" (median-HV run: {m})"),
+                  os.path.join(out, "convergence.png"))
 
 
 class Progress:
@@ -150,357 +501,6 @@ class Progress:
         if done >= total or not tty:
             sys.stderr.write("\n")
         sys.stderr.flush()
-
-
-@functools.lru_cache(maxsize=1)
-def _front_stats():
-    """Per run: PlatEMO HV, the feasible first front, its knee (one jitted function, built
-    once per process so that repeated analyses reuse its compiled code)."""
-    import jax
-
-    from uavjax import metrics
-    from uavjax.engine import sorting
-
-    def one(fr, cvr, ref):
-        hv = metrics.platemo_hv(fr, cvr, ref)
-        ranks = sorting.nd_rank(fr, cvr)
-        mask = (ranks == 0) & (cvr <= 0)
-        return hv, mask, metrics.knee(fr, mask)
-
-    return jax.jit(jax.vmap(one, in_axes=(0, 0, None)))
-
-
-def analyse(result, problem) -> dict[str, Any]:
-    """Per-run HV, feasibility, knee member and its certification."""
-    import jax.numpy as jnp
-
-    from uavjax import problem as uav_problem
-    from uavjax.algorithms.uav import HV_REF
-
-    f = jnp.asarray(result.objectives)
-    cv = jnp.asarray(result.cv)
-    ref = jnp.asarray(HV_REF, jnp.float32)
-    hv, front_mask, knee_idx = _front_stats()(f, cv, ref)
-    hv = np.asarray(hv, np.float64)
-    front_mask = np.asarray(front_mask)
-    knee_idx = np.asarray(knee_idx)
-    runs = result.decisions.shape[0]
-    feasible = front_mask.any(axis=1)
-    at_knee = (np.arange(runs), knee_idx)
-    all_paths = np.asarray(problem.to_paths(result.decisions))
-    knee_paths = all_paths[at_knee]
-    # One exact check of every final member; the knees' certificates are read out of it.
-    cert_all = uav_problem.certify(jnp.asarray(all_paths), problem.scenario)
-    cert = cert_all._replace(**{k: np.asarray(getattr(cert_all, k))[at_knee]
-                                for k in cert_all._fields if k != "limits"})
-    certified = np.asarray(cert.certified) & feasible
-    knee_f = result.objectives[at_knee]
-    order = np.argsort(hv, kind="stable")
-    median_run = int(order[(runs - 1) // 2]) if runs else 0
-    certified_all = np.asarray(cert_all.certified)
-    n_front = int(front_mask.sum())
-    return {
-        "hv": hv,
-        "feasible": feasible,
-        "knee_index": knee_idx,
-        "knee_objectives": knee_f,
-        "knee_paths": knee_paths,
-        "knee_certified": certified,
-        "median_run": median_run,
-        "front_mask": front_mask,
-        "front_certified_share": float((certified_all & front_mask).sum() / n_front) if n_front else 0.0,
-        "certificate": cert,
-    }
-
-
-def hv_stats(hv: np.ndarray, feasible: np.ndarray) -> dict[str, Any]:
-    """Best / mean / worst / std over the runs that ended feasible (N/A when none did)."""
-    ok = hv[feasible]
-    if ok.size == 0:
-        return {"best": None, "mean": None, "worst": None, "std": None}
-    return {"best": float(ok.max()), "mean": float(ok.mean()), "worst": float(ok.min()),
-            "std": float(ok.std(ddof=1)) if ok.size > 1 else 0.0}
-
-
-def _fmt(v: float | None) -> str:
-    return "N/A" if v is None else f"{v:.4f}"
-
-
-def format_table(name: str, algorithm: str, runs: int, info: dict, result) -> str:
-    stats = hv_stats(info["hv"], info["feasible"])
-    m = info["median_run"]
-    kf = info["knee_objectives"][m]
-    lines = [
-        f"{name} / {algorithm}: {runs} runs x {result.settings['generations']} generations, "
-        f"population {result.settings['pop_size']}",
-        f"  runs ended feasible       {int(info['feasible'].sum())}/{runs}",
-        f"  HV best / mean / worst    {_fmt(stats['best'])} / {_fmt(stats['mean'])} / {_fmt(stats['worst'])}",
-        f"  HV std                    {_fmt(stats['std'])}",
-    ]
-    if info["feasible"][m]:
-        lines.append(f"  knee of median-HV run     f1 = {kf[0]:.4f}, f2 = {kf[1]:.4f}  (run {m})")
-    else:
-        lines.append(f"  knee of median-HV run     none feasible (run {m})")
-    lines += [
-        f"  knee paths certified      {int(info['knee_certified'].sum())}/{runs}",
-        f"  compile time              {result.compile_time:.1f} s",
-        f"  run time                  {result.run_time:.1f} s"
-        f"  ({1e3 * result.run_time / (runs * result.settings['generations']):.3f} ms per run-generation)",
-    ]
-    return "\n".join(lines)
-
-
-def _parse_args(argv: list[str] | None) -> argparse.Namespace:
-    p = argparse.ArgumentParser(
-        prog="python -m uavjax.run",
-        description="Plan gliding-UAV paths with ANSGA-III-PPS (Shen et al. 2021) and its peers.",
-    )
-    p.add_argument("scenario", nargs="?", help="built-in name (scenario1|2|3) or a .toml file")
-    p.add_argument("--list", action="store_true", help="list scenarios and algorithms, then exit")
-    p.add_argument("--algorithm", default="ansga3-pps")
-    p.add_argument("--runs", type=int, default=30)
-    p.add_argument("--generations", type=int, default=500)
-    p.add_argument("--pop-size", type=int, default=100)
-    p.add_argument("--seed", type=int, default=0)
-    p.add_argument("--out", default=None, help="output folder (default results/runs/<scenario>-<algorithm>-<seed>/)")
-    p.add_argument("--no-plot", action="store_true")
-    p.add_argument("--quiet", action="store_true", help="no progress bar")
-    p.add_argument("--safe", action="store_true", help="use the safe constraint model")
-    p.add_argument("--paper-model", action="store_true", help="use the paper's constraint model (for a .toml that defaults to safe)")
-    p.add_argument("--literal-g3", action="store_true", help="the printed Formula 9 (hypothesis test)")
-    p.add_argument("--export", default=None, help="comma list of geojson,plan,waypoints")
-    p.add_argument("--pick", default="knee", help="which member to export: 'knee' or a front index (0 = lowest f1)")
-    p.add_argument("--force", action="store_true", help="export even a path that certify rejects")
-    p.add_argument("--polish", action="store_true", help="refine the chosen path with optax")
-    p.add_argument("--resume", default=None, metavar="DIR", help="continue an interrupted sweep from DIR")
-    p.add_argument("--chunk", type=int, default=50, help="generations between checkpoints")
-    p.add_argument("--local-rate", type=float, default=None,
-                   help="preference-point mutation draws per child / N_w (default 1.0; Table 3: 0.5)")
-    return p.parse_args(argv)
-
-
-def _load_scenario(args):
-    from uavjax import scenarios
-    from uavjax.api import with_model
-
-    name = args.scenario
-    model = "safe" if args.safe else ("paper" if args.paper_model else None)
-    try:
-        if name.endswith(".toml"):
-            scen = scenarios.load(name)
-        else:
-            scen = scenarios.get(name)
-        scen = with_model(scen, model, True if args.literal_g3 else None)
-    except (ValueError, FileNotFoundError, OSError) as e:
-        raise UsageError(str(e)) from None
-    return scen
-
-
-def main(argv: list[str] | None = None) -> int:
-    try:
-        return _main(argv)
-    except UsageError as e:
-        print(f"error: {e}", file=sys.stderr)
-        return EXIT_USAGE
-    except KeyboardInterrupt:
-        print("\ninterrupted: resume with --resume on the output folder", file=sys.stderr)
-        return 130
-
-
-def _main(argv: list[str] | None) -> int:
-    args = _parse_args(argv)
-    if args.list:
-        from uavjax import algorithms_list, scenarios
-        from uavjax.engine import registry
-
-        print("scenarios: " + ", ".join(scenarios.names()))
-        print("algorithms:")
-        algorithms_list()  # registers the UAV compositions
-        for k, v in registry.describe().items():
-            print(f"  {k:18s} {v}")
-        return 0
-    if args.resume:
-        prev = os.path.join(args.resume, "settings.json")
-        if not os.path.exists(prev):
-            raise UsageError(f"--resume {args.resume}: no settings.json there (not a uavjax run folder)")
-        with open(prev) as fh:
-            saved = json.load(fh)
-        argv2 = saved["argv"]
-        args = _parse_args(argv2)
-        args.resume = saved["out"]
-        args.out = saved["out"]
-    if not args.scenario:
-        raise UsageError("give a scenario (scenario1, scenario2, scenario3 or a .toml file); --list shows them")
-    if args.runs < 1:
-        raise UsageError(f"--runs must be >= 1, got {args.runs}")
-    if args.pop_size < 4:
-        raise UsageError(f"--pop-size must be >= 4, got {args.pop_size}")
-    if args.generations < 1:
-        raise UsageError(f"--generations must be >= 1, got {args.generations}")
-    if args.chunk < 1:
-        raise UsageError(f"--chunk must be >= 1, got {args.chunk}")
-    if args.local_rate is not None and not 0 < args.local_rate <= 5:
-        raise UsageError(f"--local-rate must be in (0, 5], got {args.local_rate}")
-    formats = [s for s in (args.export or "").split(",") if s]
-    bad = [s for s in formats if s not in ("geojson", "plan", "waypoints")]
-    if bad:
-        raise UsageError(f"--export: unknown format {bad[0]!r}; valid: geojson, plan, waypoints")
-    from uavjax import algorithms_list
-
-    if args.algorithm not in algorithms_list():
-        raise UsageError(f"unknown algorithm {args.algorithm!r}; valid: {', '.join(algorithms_list())}")
-    scen = _load_scenario(args)
-
-    label = os.path.splitext(os.path.basename(args.scenario))[0]
-    out = args.out or os.path.join("results", "runs", f"{label}-{args.algorithm}-{args.seed}")
-    os.makedirs(out, exist_ok=True)
-    if not args.resume:
-        raw_argv = list(sys.argv[1:] if argv is None else argv)
-        atomic_write_json(os.path.join(out, "settings.json"), {"argv": raw_argv, "out": out})
-
-    _enable_compilation_cache()
-    from uavjax.algorithms.uav import UAVProblem
-    from uavjax.api import optimize
-
-    problem = UAVProblem(scen)
-    bar = Progress(f"{label}/{args.algorithm}", enabled=not args.quiet)
-    t_wall = time.perf_counter()
-    extra = {} if args.local_rate is None else {"local_rate": args.local_rate}
-    if extra and args.algorithm not in ("ansga3-pps", "ansga3-pm", "nsga2-pm", "ms-pm",
-                                        "ansga3-pps-de", "ansga3-pps-knee"):
-        raise UsageError(f"--local-rate applies to the paper's mutation, not to {args.algorithm!r}")
-    try:
-        result = optimize(problem, args.algorithm, pop_size=args.pop_size,
-                          generations=args.generations, runs=args.runs, seed=args.seed,
-                          progress=bar if not args.quiet else None, chunk=args.chunk,
-                          checkpoint_dir=out, resume=bool(args.resume), **extra)
-    except (FileNotFoundError, ValueError) as e:
-        if args.resume:  # nothing to resume, or a checkpoint of other settings
-            raise UsageError(f"--resume {out}: {e}") from None
-        raise
-    info = analyse(result, problem)
-    table = format_table(label, args.algorithm, args.runs, info, result)
-    print(table)
-    m = info["median_run"]
-    if info["feasible"][m] and not info["knee_certified"][m]:
-        reasons = _reasons(info["certificate"], m)
-        print(f"  WARNING: the knee path of run {m} is feasible under the {scen.constraint_model!r} "
-              f"model but NOT certified by the exact check ({reasons})"
-              + ("; try --safe." if scen.constraint_model == "paper" else "."))
-
-    chosen, chosen_note = _choose(args, result, info, m)
-    polish_report = None
-    if args.polish and chosen is not None:
-        from uavjax.polish import polish
-
-        pr = polish(chosen, scen)
-        polish_report = {
-            "accepted": bool(pr.accepted),
-            "before": {"objectives": np.asarray(pr.before_objectives).tolist(), "cv": float(pr.before_cv)},
-            "after": {"objectives": np.asarray(pr.after_objectives).tolist(), "cv": float(pr.after_cv)},
-        }
-        print(f"  polish: f1 {pr.before_objectives[0]:.4f} -> {pr.after_objectives[0]:.4f}, "
-              f"f2 {pr.before_objectives[1]:.4f} -> {pr.after_objectives[1]:.4f}, "
-              f"cv {float(pr.before_cv):.4g} -> {float(pr.after_cv):.4g}: "
-              f"{'kept' if pr.accepted else 'rejected, original path kept'}")
-        if pr.accepted:
-            chosen = np.asarray(pr.path)
-
-    summary = {
-        "command": "python -m uavjax.run " + " ".join(sys.argv[1:] if argv is None else argv),
-        "scenario": label,
-        "constraint_model": scen.constraint_model,
-        "literal_g3": scen.literal_g3,
-        "algorithm": args.algorithm,
-        "settings": result.settings,
-        "versions": versions(),
-        "machine": machine(),
-        "git_commit": git_commit(),
-        "per_run": {
-            "hv": info["hv"].tolist(),
-            "feasible": info["feasible"].tolist(),
-            "knee_objectives": info["knee_objectives"].tolist(),
-            "knee_certified": info["knee_certified"].tolist(),
-        },
-        "hv_stats": hv_stats(info["hv"], info["feasible"]),
-        "feasible_runs": int(info["feasible"].sum()),
-        "certified_knees": int(info["knee_certified"].sum()),
-        "front_certified_share": info["front_certified_share"],
-        "median_run": m,
-        "chosen": chosen_note,
-        "polish": polish_report,
-        "timings": {"compile_s": result.compile_time, "run_s": result.run_time,
-                    "wall_s": time.perf_counter() - t_wall},
-    }
-    atomic_write_npz(os.path.join(out, "populations.npz"), decisions=result.decisions,
-                     objectives=result.objectives, constraints=result.constraints, cv=result.cv,
-                     knee_index=info["knee_index"], hv=info["hv"],
-                     **{f"history_{k}": v for k, v in result.history.items()})
-    if formats:
-        if chosen is None:
-            raise UsageError("--export: no feasible path to export in the median-HV run")
-        from uavjax import export as uav_export
-
-        try:
-            files = uav_export.export(chosen, scen, out, formats=tuple(formats), force=args.force,
-                                      stem=f"{label}-{args.algorithm}")
-        except uav_export.ExportRefused as e:
-            atomic_write_json(os.path.join(out, "summary.json"), summary)
-            raise UsageError(str(e)) from None
-        summary["exported"] = files
-        print("  exported: " + ", ".join(files))
-    atomic_write_json(os.path.join(out, "summary.json"), summary)
-    if not args.no_plot:
-        _plots(out, scen, result, info, m, chosen)
-    # The sweep is complete and written: its checkpoint has served.
-    ckpt = os.path.join(out, "checkpoint.npz")
-    if os.path.exists(ckpt):
-        os.unlink(ckpt)
-    print(f"  wrote {out}/")
-    return 0
-
-
-def _reasons(cert, i: int) -> str:
-    r = cert.reasons(i)
-    return "; ".join(r) if r else "no reason recorded"
-
-
-def _choose(args, result, info, m):
-    """The path to show and export: the knee of the median-HV run, or ``--pick`` on its front."""
-    if not info["feasible"][m]:
-        return None, None
-    if args.pick == "knee":
-        return info["knee_paths"][m], {"run": m, "member": int(info["knee_index"][m]), "pick": "knee"}
-    try:
-        k = int(args.pick)
-    except ValueError:
-        raise UsageError(f"--pick must be 'knee' or an integer, got {args.pick!r}") from None
-    members = np.flatnonzero(info["front_mask"][m])
-    members = members[np.argsort(result.objectives[m, members, 0])]
-    if not 0 <= k < members.size:
-        raise UsageError(f"--pick {k}: the median run's front has {members.size} members (0..{members.size - 1})")
-    from uavjax.paths import to_path
-
-    x = result.decisions[m, members[k]]
-    return np.asarray(to_path(x, _scenario_of(args))), {"run": m, "member": int(members[k]), "pick": k}
-
-
-def _scenario_of(args):
-    return _load_scenario(args)
-
-
-def _plots(out, scen, result, info, m, chosen) -> None:
-    from uavjax import plot
-
-    if chosen is not None:
-        plot.save(plot.plot_top(scen, chosen), os.path.join(out, "knee_top.png"))
-        plot.save(plot.plot_side(scen, chosen), os.path.join(out, "knee_side.png"))
-        plot.save(plot.plot_clearance(scen, chosen), os.path.join(out, "knee_clearance.png"))
-        plot.save(plot.plot_3d(scen, chosen), os.path.join(out, "knee_3d.png"))
-    plot.save(plot.plot_front(result.objectives, info["front_mask"], knee_index=info["knee_index"]),
-              os.path.join(out, "fronts.png"))
-    if result.history:
-        plot.save(plot.plot_convergence(result.history), os.path.join(out, "convergence.png"))
 
 
 if __name__ == "__main__":
