@@ -1,4 +1,10 @@
-"""The command line, as a user runs it: exit codes, messages, files, interrupt and resume."""
+"""The command line, as a user runs it: the files it writes, the path it hands out (re-checked
+from the written files), export, --pick, --force, the median-HV run, the NOT CERTIFIED
+message, and interrupt and resume.
+
+Sweeps are tiny (3 runs x 2 generations, population 8) and run in this process, so that one
+compiled sweep serves every test; one test starts the real entry point, one kills it.
+"""
 
 import json
 import os
@@ -9,96 +15,243 @@ import time
 
 import numpy as np
 import pytest
+from reliability_helpers import (
+    assert_one_line,
+    cli,
+    knee_index,
+    main,
+    median_run,
+    nondominated_feasible,
+    ridge,
+    tree_digest,
+    wall,
+    write_scenario,
+)
 
-TINY = ["--runs", "2", "--generations", "4", "--pop-size", "8", "--quiet"]
+from uavjax import problem as uav_problem
+from uavjax import scenarios
+
+TINY = ["--runs", "3", "--generations", "2", "--pop-size", "8", "--quiet"]
+FORMATS = "geojson,plan,waypoints"
 
 
-def cli(*args, timeout=300):
-    env = dict(os.environ, PYTHONUNBUFFERED="1")
-    return subprocess.run([sys.executable, "-m", "uavjax.run", *args], capture_output=True,
-                          text=True, timeout=timeout, env=env)
-
-
-def assert_usage_error(proc, *needles):
-    assert proc.returncode == 2, (proc.returncode, proc.stderr)
-    assert "Traceback" not in proc.stderr
-    lines = [s for s in proc.stderr.strip().splitlines() if s.strip()]
-    assert len(lines) == 1, proc.stderr
-    for n in needles:
-        assert n in lines[0], lines[0]
-
-
-def test_list():
+def test_list_through_the_real_entry_point():
     proc = cli("--list")
-    assert proc.returncode == 0
+    assert proc.returncode == 0, proc.stderr
     for name in ("scenario1", "scenario2", "scenario3", "ansga3-pps", "pps", "ansga3-pm",
                  "nsga2-pm", "ms-pm", "ansga3-pps-de", "ansga3-pps-knee", "nsga3"):
         assert name in proc.stdout
 
 
-@pytest.mark.parametrize("args,needles", [
-    (["scenario9"], ["scenario9", "scenario1"]),
-    (["scenario2", "--algorithm", "nope"], ["nope", "ansga3-pps"]),
-    (["scenario2", "--runs", "0"], ["--runs"]),
-    (["scenario2", "--pop-size", "3"], ["--pop-size"]),
-    (["scenario2", "--generations", "0"], ["--generations"]),
-    (["scenario2", "--export", "kml"], ["kml"]),
-    (["missing-file.toml"], ["missing-file.toml"]),
-    ([], ["scenario"]),
-])
-def test_bad_input_exits_2_with_one_line(args, needles):
-    assert_usage_error(cli(*args), *needles)
-
-
-def test_malformed_scenario_file(tmp_path):
-    bad = tmp_path / "bad.toml"
-    bad.write_text('name = "x"\n[start]\nxyz = [1, 1]\n')
-    proc = cli(str(bad))
-    assert_usage_error(proc, "bad.toml")
-
-
 @pytest.fixture(scope="module")
-def tiny_run(tmp_path_factory):
-    out = tmp_path_factory.mktemp("run")
-    proc = cli("scenario2", *TINY, "--out", str(out))
-    return proc, out
+def easy_run(tmp_path_factory):
+    d = tmp_path_factory.mktemp("easy")
+    scen = write_scenario(d)
+    out = d / "run"
+    rc, stdout, stderr = main(scen, *TINY, "--export", FORMATS, "--out", out)
+    assert rc == 0, stderr
+    return {"out": out, "stdout": stdout, "scenario": scenarios.load(scen), "file": scen}
 
 
-def test_tiny_run_writes_consistent_files(tiny_run):
-    proc, out = tiny_run
-    assert proc.returncode == 0, proc.stderr
-    for f in ("summary.json", "populations.npz", "fronts.png", "convergence.png"):
-        assert (out / f).exists(), f
-    summary = json.loads((out / "summary.json").read_text())
+def _path_of(decision, scen):
+    """Start, the free waypoints in order (x, y, z each), end: built here, not by the package."""
+    free = np.asarray(decision, np.float64).reshape(-1, 3)
+    return np.vstack([np.asarray(scen.start, np.float64), free, np.asarray(scen.end, np.float64)])
+
+
+def _reference(out, scen):
+    """From the written files alone: per run the feasible front, its knee, the certificates of
+    every front member, the knee among the certified ones, and the median-HV run."""
     pops = np.load(out / "populations.npz")
-    assert pops["decisions"].shape == (2, 8, 54)
-    assert pops["objectives"].shape == (2, 8, 2)
-    assert pops["constraints"].shape == (2, 8, 5)
-    feasible_runs = int((pops["cv"] <= 0).any(axis=1).sum())
-    assert summary["feasible_runs"] == feasible_runs
-    np.testing.assert_allclose(summary["per_run"]["hv"], pops["hv"], rtol=1e-6)
-    assert summary["settings"]["generations"] == 4
-    assert "jax" in summary["versions"] and summary["machine"]["cpu_count"]
-    assert f"runs ended feasible       {feasible_runs}/2" in proc.stdout
-    assert "compile time" in proc.stdout and "knee paths certified" in proc.stdout
-    # no temporary file left behind by the atomic writers
-    assert not [p for p in os.listdir(out) if p.startswith(".tmp")]
+    runs = pops["decisions"].shape[0]
+    ref = {"hv": pops["hv"], "median": median_run(pops["hv"]), "runs": []}
+    for r in range(runs):
+        front = nondominated_feasible(pops["objectives"][r], pops["cv"][r])
+        paths = np.stack([_path_of(x, scen) for x in pops["decisions"][r]])
+        certified = np.asarray(uav_problem.certify(paths, scen).certified) & front
+        k = knee_index(pops["objectives"][r], front) if front.any() else -1
+        ck = knee_index(pops["objectives"][r], certified) if certified.any() else -1
+        ref["runs"].append({"front": front, "certified": certified, "knee": k, "cknee": ck,
+                            "paths": paths, "f": pops["objectives"][r]})
+    return ref
+
+
+def _printed(stdout, label):
+    line = next(s for s in stdout.splitlines() if s.strip().startswith(label))
+    return line.split(label, 1)[1].split()[0]
+
+
+def test_run_writes_one_complete_folder(easy_run):
+    out = easy_run["out"]
+    names = set(os.listdir(out))
+    stem = "easy-ansga3-pps"
+    assert {"settings.json", "summary.json", "populations.npz", "fronts.png", "convergence.png",
+            "knee_top.png", "knee_side.png", "knee_clearance.png", "knee_3d.png",
+            f"{stem}.geojson", f"{stem}.plan", f"{stem}.waypoints"} <= names
+    assert not [n for n in names if n.startswith(".tmp") or n.endswith(".tmp.npz")]
+    assert "checkpoint.npz" not in names and not os.path.exists(f"{out}.partial")
+    saved = json.loads((out / "settings.json").read_text())
+    assert saved["out"] == str(out) and os.path.isabs(saved["scenario"])
+    for png in ("fronts.png", "convergence.png"):
+        assert (out / png).read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+
+
+def test_knees_recertified_from_the_written_files(easy_run):
+    """The counts the CLI printed equal those re-derived from populations.npz with a NumPy
+    front and knee and a fresh certify of paths built here."""
+    out, scen, stdout = easy_run["out"], easy_run["scenario"], easy_run["stdout"]
+    ref = _reference(out, scen)
+    knees_ok = sum(bool(r["knee"] >= 0 and r["certified"][r["knee"]]) for r in ref["runs"])
+    fronts_ok = sum(bool(r["certified"].any()) for r in ref["runs"])
+    feasible = sum(bool(r["front"].any()) for r in ref["runs"])
+    assert _printed(stdout, "knee paths certified") == f"{knees_ok}/3"
+    assert _printed(stdout, "runs with certified path") == f"{fronts_ok}/3"
+    assert _printed(stdout, "runs ended feasible") == f"{feasible}/3"
+    summary = json.loads((out / "summary.json").read_text())
+    assert summary["certified_knees"] == knees_ok and summary["certified_runs"] == fronts_ok
+    saved_ck = np.load(out / "populations.npz")["certified_knee_index"]
+    assert saved_ck.tolist() == [r["cknee"] for r in ref["runs"]]
+    assert fronts_ok == 3, "the easy map must certify every run, or this test checks nothing"
+
+
+def test_the_median_hv_run_is_the_one_handed_out(easy_run):
+    out, scen = easy_run["out"], easy_run["scenario"]
+    ref = _reference(out, scen)
+    assert len(set(np.round(ref["hv"], 9))) == 3, "equal HVs would not tell the median from another run"
+    summary = json.loads((out / "summary.json").read_text())
+    m = ref["median"]
+    assert summary["median_run"] == m
+    assert summary["chosen"]["run"] == m and summary["chosen"]["member"] == ref["runs"][m]["cknee"]
+    expected = ref["runs"][m]["paths"][ref["runs"][m]["cknee"]]
+    # The GeoJSON LineString's altitudes are z in metres above the origin's (0 here).
+    doc = json.loads((out / "easy-ansga3-pps.geojson").read_text())
+    line = next(f for f in doc["features"] if f["geometry"]["type"] == "LineString")
+    alts = np.asarray([c[2] for c in line["geometry"]["coordinates"]])
+    np.testing.assert_allclose(alts, expected[:, 2] * 1000.0, atol=1e-3)
+    lon_lat = np.asarray([c[:2] for c in line["geometry"]["coordinates"]])
+    # Another run's knee would differ (the check has teeth): in the plane, and on the map.
+    others = [r["paths"][r["cknee"]] for i, r in enumerate(ref["runs"]) if i != m]
+    assert all(not np.allclose(o, expected, atol=1e-3) for o in others)
+    assert summary["exported"] and np.ptp(lon_lat[1:-1], axis=0).min() > 0
+
+
+def test_each_export_format_holds_the_chosen_path(easy_run):
+    out = easy_run["out"]
+    summary = json.loads((out / "summary.json").read_text())
+    ref = _reference(out, easy_run["scenario"])
+    m = summary["median_run"]
+    path = ref["runs"][m]["paths"][summary["chosen"]["member"]]
+    assert sorted(os.path.basename(f) for f in summary["exported"]) == [
+        "easy-ansga3-pps.geojson", "easy-ansga3-pps.plan", "easy-ansga3-pps.waypoints"]
+    plan = json.loads((out / "easy-ansga3-pps.plan").read_text())
+    assert plan["fileType"] == "Plan"
+    plan_alts = [it["params"][6] for it in plan["mission"]["items"]]
+    np.testing.assert_allclose(plan_alts, path[1:, 2] * 1000.0, atol=1e-3)
+    lines = (out / "easy-ansga3-pps.waypoints").read_text().splitlines()
+    assert lines[0] == "QGC WPL 110" and len(lines) == 1 + path.shape[0]
+    wp_alts = [float(s.split("\t")[10]) for s in lines[1:]]
+    np.testing.assert_allclose(wp_alts, path[:, 2] * 1000.0, atol=1e-3)
+
+
+@pytest.mark.parametrize("pick", [0, 1])
+def test_pick_hands_out_the_kth_certified_member_by_f1(easy_run, tmp_path, pick):
+    out = tmp_path / f"pick{pick}"
+    rc, _, err = main(easy_run["file"], *TINY, "--no-plot", "--pick", pick, "--export", "geojson", "--out", out)
+    assert rc == 0, err
+    summary = json.loads((out / "summary.json").read_text())
+    ref = _reference(easy_run["out"], easy_run["scenario"])  # same seed: the same sweep
+    r = ref["runs"][ref["median"]]
+    members = np.flatnonzero(r["certified"])
+    members = members[np.argsort(r["f"][members, 0], kind="stable")]
+    assert members.size > pick
+    assert summary["chosen"]["member"] == int(members[pick])
+
+
+def test_pick_past_the_front_fails_and_leaves_the_folder(easy_run, tmp_path):
+    """--pick beyond the certified members: exit 2, one line, the old folder untouched."""
+    ref = _reference(easy_run["out"], easy_run["scenario"])
+    n = int(ref["runs"][ref["median"]]["certified"].sum())
+    target = tmp_path / "target"
+    rc, _, err = main(easy_run["file"], *TINY, "--no-plot", "--out", target)
+    assert rc == 0, err
+    before = tree_digest(target)
+    rc, _, err = main(easy_run["file"], *TINY, "--no-plot", "--seed", "0", "--pick", min(n, 7), "--out", target)
+    assert_one_line(rc, err, "--pick")
+    assert tree_digest(target) == before and not os.path.exists(f"{target}.partial")
+
+
+def test_not_certified_front_says_so_and_export_needs_force(tmp_path):
+    """Paper model on a wall of ground between two terrain samples: a feasible front, no
+    certified member. One NOT CERTIFIED line; --export exits 2 and writes nothing; with
+    --force it exports the uncertified knee with a warning."""
+    scen = write_scenario(tmp_path, ridge(), "ridge.toml")
+    out = tmp_path / "ridge"
+    rc, stdout, err = main(scen, *TINY, "--no-plot", "--model", "paper", "--export", "geojson", "--out", out)
+    assert_one_line(rc, err, "--export", "no certified path")
+    assert sum("NOT CERTIFIED" in s for s in stdout.splitlines()) == 1
+    assert "runs with certified path  0/3" in stdout
+    assert not os.path.exists(out) and not os.path.exists(f"{out}.partial")
+    rc, stdout, err = main(scen, *TINY, "--no-plot", "--model", "paper", "--export", "geojson",
+                           "--force", "--out", out)
+    assert rc == 0, err
+    summary = json.loads((out / "summary.json").read_text())
+    assert summary["chosen"]["certified"] is False and summary["certified_runs"] == 0
+    doc = json.loads((out / "ridge-ansga3-pps.geojson").read_text())
+    assert "FORCED EXPORT" in json.dumps(doc)
+
+
+def test_no_feasible_member_is_reported_and_nothing_is_shown(tmp_path):
+    scen = write_scenario(tmp_path, wall(), "wall.toml")
+    out = tmp_path / "wall"
+    rc, stdout, err = main(scen, *TINY, "--out", out)
+    assert rc == 0, err
+    assert "NOT CERTIFIED: the median-HV run" in stdout and "no feasible member" in stdout
+    assert "runs ended feasible       0/3" in stdout
+    names = set(os.listdir(out))
+    assert "fronts.png" in names and "knee_top.png" not in names
+    summary = json.loads((out / "summary.json").read_text())
+    assert summary["chosen"]["member"] is None
+    assert summary["per_run"]["first_feasible_generation"] == [None, None, None]
+
+
+def test_rerun_into_a_folder_leaves_no_file_of_the_earlier_run(easy_run, tmp_path):
+    out = tmp_path / "again"
+    assert main(easy_run["file"], *TINY, "--no-plot", "--export", "plan", "--out", out)[0] == 0
+    assert (out / "easy-ansga3-pps.plan").exists()
+    rc, _, err = main(easy_run["file"], *TINY, "--no-plot", "--export", "geojson", "--seed", "4", "--out", out)
+    assert rc == 0, err
+    names = set(os.listdir(out))
+    assert "easy-ansga3-pps.geojson" in names and "easy-ansga3-pps.plan" not in names
+    assert json.loads((out / "summary.json").read_text())["settings"]["seed"] == 4
+
+
+def test_first_feasible_generation_is_recorded(easy_run):
+    summary = json.loads((easy_run["out"] / "summary.json").read_text())
+    pops = np.load(easy_run["out"] / "populations.npz")
+    ratio = pops["history_feasible_ratio"]
+    expected = [int(np.flatnonzero(r > 0)[0]) + 1 if (r > 0).any() else None for r in ratio]
+    assert summary["per_run"]["first_feasible_generation"] == expected
+    assert all(g == 1 for g in expected)  # the easy map is feasible from the first generation
+    walls = summary["per_run"]["first_feasible_wall_s"]
+    assert all(w is not None and w >= 0 for w in walls)
+    assert "first feasible generation median 1 (range 1-1)" in easy_run["stdout"]
 
 
 def test_killed_run_resumes_to_the_uninterrupted_result(tmp_path):
-    """A sweep killed (SIGKILL) after its first checkpoint and resumed with --resume ends with
-    exactly the populations of an uninterrupted sweep."""
+    """A sweep killed (SIGKILL) after its first checkpoint, resumed from another working
+    folder (its --out was relative) with --export added, ends with exactly the populations of
+    an uninterrupted sweep; nothing temporary is left and OUT.partial is gone."""
     args = ["scenario1", "--runs", "2", "--generations", "800", "--pop-size", "16", "--quiet",
             "--no-plot", "--chunk", "10", "--seed", "3"]
     full = tmp_path / "full"
-    proc = cli(*args, "--out", str(full))
+    proc = cli(*args, "--out", full)
     assert proc.returncode == 0, proc.stderr
 
-    cut = tmp_path / "cut"
     env = dict(os.environ, PYTHONUNBUFFERED="1")
-    p = subprocess.Popen([sys.executable, "-m", "uavjax.run", *args, "--out", str(cut)],
-                         stdout=subprocess.PIPE, stderr=subprocess.PIPE, env=env)
-    ckpt = cut / "checkpoint.npz"
+    p = subprocess.Popen([sys.executable, "-m", "uavjax.run", *args, "--out", "rel/cut"],
+                         stdout=subprocess.PIPE, stderr=subprocess.PIPE, env=env, cwd=tmp_path)
+    cut = tmp_path / "rel" / "cut"
+    ckpt = tmp_path / "rel" / "cut.partial" / "checkpoint.npz"
     t0 = time.time()
     while not ckpt.exists() and p.poll() is None and time.time() - t0 < 240:
         time.sleep(0.01)
@@ -106,13 +259,20 @@ def test_killed_run_resumes_to_the_uninterrupted_result(tmp_path):
     p.wait()
     assert ckpt.exists()
     assert p.returncode == -signal.SIGKILL  # killed mid-sweep, not finished
-    assert not (cut / "summary.json").exists()
+    assert not cut.exists()  # nothing half-written in the output folder itself
     with np.load(ckpt) as data:
         t_saved = json.loads(bytes(data["meta"]).decode())["t"]
     assert 0 < t_saved < 800
-    resumed = cli("--resume", str(cut), "--quiet")
+    elsewhere = tmp_path / "elsewhere"
+    elsewhere.mkdir()
+    resumed = cli("--resume", cut, "--quiet", "--export", "waypoints", "--force", cwd=elsewhere)
     assert resumed.returncode == 0, resumed.stderr
+    assert not os.listdir(elsewhere)  # no stray folder where the resume ran
     a = np.load(full / "populations.npz")
     b = np.load(cut / "populations.npz")
     np.testing.assert_array_equal(a["decisions"], b["decisions"])
     np.testing.assert_array_equal(a["history_feasible_ratio"], b["history_feasible_ratio"])
+    names = os.listdir(cut)
+    assert "scenario1-ansga3-pps.waypoints" in names
+    assert not [n for n in names if n.startswith(".tmp") or n.endswith(".tmp.npz") or n == "checkpoint.npz"]
+    assert not (tmp_path / "rel" / "cut.partial").exists()
