@@ -241,7 +241,7 @@ def check_paths(paths: Any, scenario: Any, field: str = "paths") -> np.ndarray:
     bad = ~np.isfinite(a) | (np.abs(a) > np.finfo(np.float32).max)
     if bad.any():
         idx = tuple(int(i) for i in np.argwhere(bad)[0])
-        raise InputError(field, f"coordinate {idx} is {a[idx]!r}: NaN and infinite coordinates are refused")
+        raise InputError(field, f"coordinate {idx} is {float(a[idx])!r}: NaN and infinite coordinates are refused")
     return a.astype(np.float32)
 
 

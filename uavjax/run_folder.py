@@ -117,7 +117,7 @@ class RunFolder:
             self.created = True
             atomic_write_json(os.path.join(self.partial, SETTINGS), settings)
         except OSError as e:
-            raise _os_error(self.partial, e) from None
+            raise FolderError(f"--out: cannot create {_q(self.partial)}: {e.strerror or type(e).__name__}") from None
 
     def has_checkpoint(self) -> bool:
         return os.path.isfile(self.checkpoint)
