@@ -15,8 +15,10 @@ from uavjax.algorithms.uav import ABLATIONS, PAPER_ALGORITHMS, UAVProblem, _pad_
 
 @pytest.fixture(scope="module")
 def short_run():
-    # A short ANSGA-III-PPS run on scenario2 (population 40, 150 generations, 2 runs).
-    return uavjax.optimize("scenario2", "ansga3-pps", pop_size=40, generations=150, runs=2, seed=0)
+    # A short ANSGA-III-PPS run on scenario2 (population 40, 150 generations, 2 runs), on the
+    # paper's model (a scenario name plans under the safe one unless told otherwise).
+    return uavjax.optimize("scenario2", "ansga3-pps", pop_size=40, generations=150, runs=2, seed=0,
+                           constraint_model="paper")
 
 
 def test_short_ansga3_pps_run_reaches_feasibility(short_run):
@@ -42,8 +44,8 @@ def test_decisions_stay_in_the_box(short_run):
 
 def test_scenario_name_and_pytree_give_the_same_run():
     a = uavjax.optimize("scenario2", "ansga3-pps", pop_size=40, generations=150, runs=2, seed=0)
-    b = uavjax.optimize(scenarios.get("scenario2"), "ansga3-pps", pop_size=40, generations=150,
-                        runs=2, seed=0)
+    b = uavjax.optimize(scenarios.get("scenario2", constraint_model="safe"), "ansga3-pps", pop_size=40,
+                        generations=150, runs=2, seed=0)
     np.testing.assert_array_equal(a.decisions, b.decisions)
 
 
