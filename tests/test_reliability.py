@@ -12,6 +12,7 @@ import json
 import os
 import stat
 import zipfile
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -401,6 +402,19 @@ def test_resume_same_values_are_not_a_conflict_but_a_changed_file_is(tmp_path):
     assert tree_digest(part) == before
 
 
+def test_resume_while_the_run_still_goes_on(tmp_path):
+    from uavjax.run_folder import RunFolder
+
+    out, part = _partial(tmp_path)
+    holder = RunFolder(str(out))
+    holder.lock()  # as the running process holds it
+    try:
+        rc, _, err = main("--resume", out)
+    finally:
+        os.close(holder._lock_fd)
+    assert_one_line(rc, err, "run.partial", "in use")
+
+
 def test_resume_of_a_finished_run(shared_run):
     rc, _, err = main("--resume", shared_run)
     assert_one_line(rc, err, "finished run")
@@ -421,6 +435,23 @@ def test_resume_applies_export_and_finishes_a_run_with_no_checkpoint(tmp_path):
     assert rc == 0, err
     assert (out / "easy-ansga3-pps.geojson").exists() and not part.exists()
     assert not [n for n in os.listdir(out) if n.startswith(".tmp") or n == "checkpoint.npz"]
+
+
+def test_interrupt_keeps_the_checkpoint_and_says_how_to_resume(tmp_path, monkeypatch):
+    """Ctrl-C during the sweep: exit 130, one line naming OUT.partial and --resume OUT; OUT
+    itself is not created, the checkpoint stays."""
+    import uavjax.api
+
+    def interrupted(*args, checkpoint_dir=None, **kwargs):
+        (Path(checkpoint_dir) / "checkpoint.npz").write_bytes(b"a checkpoint")
+        raise KeyboardInterrupt
+
+    monkeypatch.setattr(uavjax.api, "optimize", interrupted)
+    out = tmp_path / "run"
+    rc, _, err = main(write_scenario(tmp_path), *TINY, "--out", out)
+    line = assert_one_line(rc, err, f"{out}.partial", f"--resume {out}", code=130)
+    assert line.startswith("interrupted")
+    assert not out.exists() and (tmp_path / "run.partial" / "checkpoint.npz").exists()
 
 
 def test_help_states_what_resume_takes(capsys):

@@ -117,6 +117,7 @@ def analyse(result, problem, seconds_per_generation: float | None = None) -> dic
         "certificate_all": cert_all,
         "all_paths": all_paths,
         "first_feasible": first_feasible(result.history, seconds_per_generation),
+        "seconds_per_generation": float(seconds_per_generation),
     }
 
 
@@ -172,7 +173,7 @@ def format_table(name: str, algorithm: str, runs: int, info: dict, result, model
     lines += [
         f"  compile time              {result.compile_time:.1f} s",
         f"  run time                  {result.run_time:.1f} s"
-        f"  ({1e3 * result.run_time / (runs * result.settings['generations']):.3f} ms per run-generation)",
+        f"  ({1e3 * info['seconds_per_generation'] / runs:.3f} ms per run-generation)",
     ]
     return "\n".join(lines)
 

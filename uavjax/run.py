@@ -98,7 +98,9 @@ def build_parser() -> argparse.ArgumentParser:
                    "replaced only by a complete run, and only if it is empty or a uavjax run folder")
     p.add_argument("--no-plot", action="store_true")
     p.add_argument("--quiet", action="store_true", help="no progress bar")
-    p.add_argument("--model", choices=("safe", "paper"), default=None,
+    from uavjax.scenarios import CONSTRAINT_MODELS
+
+    p.add_argument("--model", choices=CONSTRAINT_MODELS, default=None,
                    help="constraint model: 'safe' (the default; its feasible paths are certified by "
                         "construction) or 'paper' (Formulas 5-11 as published); a scenario file's "
                         "own constraint_model is used when this is not given")
@@ -356,9 +358,10 @@ def _choose(args, result, info, problem):
         raise UsageError(f"--pick {e}") from None
     m = info["median_run"]
     if not info["front_certified"][m]:
-        why = "no feasible member" if not info["feasible"][m] else "no member of its front passes certify"
+        why = ("ended with no feasible member" if not info["feasible"][m]
+               else "has a feasible front, but no member of it passes certify")
         tail = ("; --force uses its uncertified knee" if info["feasible"][m] and not args.force else "")
-        print(f"  NOT CERTIFIED: the median-HV run (run {m}) has {why}: no certified path to show or export{tail}")
+        print(f"  NOT CERTIFIED: the median-HV run (run {m}) {why}; no certified path to show or export{tail}")
         if chosen is not None:
             print(f"  --force: showing run {m}'s uncertified {'knee' if pick == 'knee' else f'member {pick}'} "
                   f"({_reasons(info['certificate_all'], (m, note['member']))})")

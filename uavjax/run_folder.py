@@ -13,6 +13,7 @@ of one run only; and an interrupted run's checkpoint waits in ``OUT.partial`` fo
 
 from __future__ import annotations
 
+import fcntl
 import json
 import os
 import shutil
@@ -110,11 +111,24 @@ class RunFolder:
             raise FolderError(f"--out: {_q(parent)} is not writable")
         return folder
 
+    def lock(self) -> None:
+        """Hold ``partial`` for this process (released when it exits): a second process,
+        say a ``--resume`` started while the run still goes on, is refused."""
+        try:
+            fd = os.open(self.partial, os.O_RDONLY)
+            fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
+        except BlockingIOError:
+            raise FolderError(f"{_q(self.partial)} is in use by another running uavjax process") from None
+        except OSError as e:
+            raise _os_error(self.partial, e) from None
+        self._lock_fd = fd
+
     def start(self, settings: dict[str, Any]) -> None:
-        """Create ``partial`` and write the run's record into it."""
+        """Create ``partial``, hold it, and write the run's record into it."""
         try:
             os.makedirs(self.partial)
             self.created = True
+            self.lock()
             atomic_write_json(os.path.join(self.partial, SETTINGS), settings)
         except OSError as e:
             raise FolderError(f"--out: cannot create {_q(self.partial)}: {e.strerror or type(e).__name__}") from None
@@ -207,6 +221,7 @@ def open_resume(directory: str) -> tuple[RunFolder, dict]:
             raise FolderError(f"--resume: {_q(folder.out)} holds a checkpoint of an older uavjax (inside the "
                               "folder); this version resumes from OUT.partial: start the run again")
         raise FolderError(f"--resume: no interrupted run at {_q(folder.out)} (no {_q(os.path.basename(folder.partial))} beside it)")
+    folder.lock()
     saved = _read_settings(os.path.join(folder.partial, SETTINGS))
     if not _writable(folder.partial) or not _writable(os.path.dirname(folder.out)):
         raise FolderError(f"--resume: {_q(folder.partial)} or its parent is not writable")
