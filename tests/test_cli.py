@@ -276,3 +276,22 @@ def test_killed_run_resumes_to_the_uninterrupted_result(tmp_path):
     assert "scenario1-ansga3-pps.waypoints" in names
     assert not [n for n in names if n.startswith(".tmp") or n.endswith(".tmp.npz") or n == "checkpoint.npz"]
     assert not (tmp_path / "rel" / "cut.partial").exists()
+
+
+def test_convergence_plot_marks_the_first_feasible_generations():
+    from uavjax import plot
+
+    g = np.arange(1, 41, dtype=float)
+    hist = {"hv": np.stack([g / 40, g / 50, g / 60]), "feasible_ratio": np.stack([g > 5, g > 9, g > 30]) * 1.0}
+    fig = plot.plot_convergence(hist, first_feasible=[6, 10, None])
+    for ax in fig.axes:
+        lines = {ln.get_label(): ln for ln in ax.get_lines()}
+        median = [ln for lab, ln in lines.items() if lab.startswith("first feasible, median")]
+        ticks = [ln for ln in ax.get_lines() if ln.get_marker() == "v"]
+        if ax is fig.axes[0]:
+            assert median and median[0].get_label() == "first feasible, median (gen 8)"
+        vlines = [ln for ln in ax.get_lines() if list(ln.get_xdata()) == [8.0, 8.0]]
+        assert vlines, "median line missing on a panel"
+        assert ticks and list(ticks[0].get_xdata()) == [6.0, 10.0]
+    fig2 = plot.plot_convergence(hist, first_feasible=[None, None, None])
+    assert "no run held a feasible member" in [t.get_text() for t in fig2.axes[0].texts]
