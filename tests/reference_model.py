@@ -51,6 +51,16 @@ def grid_height(x: float, y: float, gx, gy, gz) -> float:
             + (1 - u) * v * gz[j + 1, i] + u * v * gz[j + 1, i + 1])
 
 
+def _closest_ts(a, dx, dy, o1, o2, L1, L2):
+    """Candidates for the smallest q(t) on t in [0, 1]: the ends and the stationary point."""
+    qa = dx * dx / L1 + dy * dy / L2
+    ts = [0.0, 1.0]
+    if qa > 0:
+        qb = 2.0 * ((a[0] - o1) * dx / L1 + (a[1] - o2) * dy / L2)
+        ts.append(min(1.0, max(0.0, -qb / (2.0 * qa))))
+    return ts
+
+
 def evaluate_one(path, sc, literal_g3: bool | None = None, tie: float = 1e-4):
     path = np.asarray(path, dtype=np.float64)
     literal = sc.literal_g3 if literal_g3 is None else literal_g3
@@ -75,6 +85,31 @@ def evaluate_one(path, sc, literal_g3: bool | None = None, tie: float = 1e-4):
 
     def seg(j):  # segment j = 1..nw-1 from waypoint j-1 to j
         return path[j - 1], path[j]
+
+    def margin(j, n):
+        """Safe model: how far the clearance may dip between the n+1 samples of segment j
+        (downward curvature bound times D^2 / (8 n^2) on peaks, slope bound D / (2 n) on a
+        grid), recomputed here by loops."""
+        a, b = seg(j)
+        dx, dy = b[0] - a[0], b[1] - a[1]
+        D2 = dx * dx + dy * dy
+        if hasattr(sc.terrain, "L1"):
+            kappa = 0.0
+            for hk, o1, o2, L1, L2 in pk:
+                w = 2.0 * abs(hk) * max(1.0 / L1, 1.0 / L2)
+                if hk > 0:  # smallest normalised distance to the centre on the segment
+                    qmin = min(((a[0] + t * dx - o1) ** 2 / L1 + (a[1] + t * dy - o2) ** 2 / L2)
+                               for t in _closest_ts(a, dx, dy, o1, o2, L1, L2))
+                    w *= math.exp(-qmin)
+                kappa += w
+            return 1.001 * max(kappa, 7.2e-4) * D2 / (8.0 * n * n)
+        G = 0.0
+        for r in range(len(gy) - 1):
+            for c in range(len(gx) - 1):
+                sx = max(abs(gz[r, c + 1] - gz[r, c]), abs(gz[r + 1, c + 1] - gz[r + 1, c])) / (gx[c + 1] - gx[c])
+                sy = max(abs(gz[r + 1, c] - gz[r, c]), abs(gz[r + 1, c + 1] - gz[r, c + 1])) / (gy[r + 1] - gy[r])
+                G = max(G, math.hypot(sx, sy))
+        return 1.001 * G * math.sqrt(D2) / (2.0 * n)
 
     # f1
     total = 0.0
@@ -131,14 +166,18 @@ def evaluate_one(path, sc, literal_g3: bool | None = None, tie: float = 1e-4):
         seg_clear = 0.0
         v3, n3 = 0.0, 0
         v5, n5 = 0.0, 0
-        for m in range(1, nm + 1):
+        mj = margin(j, nm) if safe else 0.0
+        for m in range(0 if safe else 1, nm + 1):
             t = m / nm
             px = a[0] + t * (b[0] - a[0])
             py = a[1] + t * (b[1] - a[1])
             pz = a[2] + t * (b[2] - a[2])
             h = ground(px, py)
-            seg_clear += max(pz - h, 0.0)
+            if m > 0:
+                seg_clear += max(pz - h, 0.0)
             req = 0.0 if (safe and j == 1 and m < nm) else h_min
+            if safe:  # the between-sample margin and the float32 allowance
+                req += mj + 1e-5 * max(1.0, abs(h) + h_min)
             if abs(pz - h - req) < tie * (1 + abs(h)):
                 near_tie = True
             den = h + req
@@ -162,7 +201,11 @@ def evaluate_one(path, sc, literal_g3: bool | None = None, tie: float = 1e-4):
         weighted += lengths[j - 1] * seg_clear / nm
         c3.append(v3 / n3 if n3 else 0.0)
         if safe:
+            box = max(abs(float(v)) for v in list(np.asarray(sc.lower)[:2]) + list(np.asarray(sc.upper)[:2]))
             for (tx, ty, r) in zones:
+                if r <= 0:
+                    continue
+                r = r + 1e-5 * max(1.0, box)
                 # closest approach of the horizontal segment to the centre
                 dx, dy = b[0] - a[0], b[1] - a[1]
                 L2 = dx * dx + dy * dy

@@ -68,7 +68,7 @@ def test_high_path_is_certified():
 
 
 def test_flat_cases_by_hand():
-    sc = flat(zones=[(50, 0, 3)])
+    sc = flat(zones=[(50, 0, 3)], end=(110, 0, 1))
     # Straight over the zone, 100 long: samples at x = 20..100 miss it, the segment does not.
     p = np.array([[0, 0, 1], [100, 0, 1], [110, 0, 1]], float)
     assert float(_ev(p.astype(np.float32), sc).cv) == 0.0
@@ -88,7 +88,7 @@ def test_flat_cases_by_hand():
     assert bool(c3.certified) and c3.reasons() == []
     # Turn of 90 deg at waypoint 1, climb of 45 deg on segment 1, short and long segments.
     q = np.array([[0, 0, 1], [10, 0, 1], [10, 10, 1], [10, 20, 11], [10, 21, 11], [10, 90, 11]], float)
-    cq = problem.certify(q, flat(model="safe"))
+    cq = problem.certify(q, flat(model="safe", end=(10, 90, 11)))
     assert float(cq.turn_max_deg) == pytest.approx(90.0) and int(cq.turn_at) == 1
     assert float(cq.climb_max_deg) == pytest.approx(45.0) and int(cq.climb_at) == 2
     assert float(cq.seg_len_min) == pytest.approx(1.0) and int(cq.seg_len_min_at) == 3
@@ -97,27 +97,27 @@ def test_flat_cases_by_hand():
     assert "turn: 90 deg at waypoint 1" in r and "climb: 45 deg on segment 2" in r
     assert "shorter than L_min" in r and "longer than L_max" in r
     # Under the paper model the 69-long segment is no failure (no L_max).
-    cp = problem.certify(q, flat())
+    cp = problem.certify(q, flat(end=(10, 90, 11)))
     assert "longer than L_max" not in " | ".join(cp.reasons())
 
 
 def test_terrain_between_samples():
     # A 0.3-wide, 2-high ridge at x in [59.85, 60.15] on level ground 0 (a grid with nodes
     # there). The second leg, (10,0,1)-(110,0,1), is sampled at x = 30, 50, 70, 90, 110 and
-    # misses it; certify at spacing 0.1 sees it.
+    # misses it; certify, exact on grids, sees it.
     from uavjax import terrain
     xs = np.array([-1000, 59.7, 59.85, 60.15, 60.3, 1000.0])
     z = np.zeros((2, xs.size))
     z[:, 2:4] = 2.0
     g = terrain.grid(xs, [-1000.0, 1000.0], z)
-    sc = flat().replace(terrain=g)
+    sc = flat(end=(110, 0, 1)).replace(terrain=g)
     p = np.array([[0, 0, 1], [10, 0, 1], [110, 0, 1]], float)
     assert float(_ev(p.astype(np.float32), sc).cv) == 0.0
-    c = problem.certify(p, sc, spacing=0.1)
+    c = problem.certify(p, sc)
     assert not c.clearance_ok
     # Clearance 1 - 2 = -1 on the ridge, required h_min 0.5: margin -1.5, at arc ~60.
     assert float(c.clearance_margin) == pytest.approx(-1.5, abs=1e-5)
-    assert 59.85 <= float(c.clearance_at) <= 60.15 and int(c.clearance_segment) == 1
+    assert 59.85 - 1e-5 <= float(c.clearance_at) <= 60.15 + 1e-5 and int(c.clearance_segment) == 1
     assert float(c.clearance_required) == 0.5
     assert "terrain: clearance short of h_min" in c.reasons()[0]
 
@@ -125,7 +125,7 @@ def test_terrain_between_samples():
 def test_launch_leg_needs_only_the_ground():
     # Plateau 2: start 0.2 above it, climbing to 2.6 at the first free waypoint. Before that
     # waypoint only z >= 2 is required; the waypoint itself needs 0.5.
-    sc = flat(ground=2.0)
+    sc = flat(ground=2.0, start=(0, 0, 2.2), end=(20, 0, 2.6))
     ok = np.array([[0, 0, 2.2], [10, 0, 2.6], [20, 0, 2.6]])
     c = problem.certify(ok, sc)
     assert bool(c.clearance_ok)

@@ -29,12 +29,13 @@ def _grads(p, sc):
 TAN30 = math.tan(math.radians(30))
 
 
-def flat(ground: float = 0.0, zones=(), model: str = "paper", **kw) -> scenarios.Scenario:
+def flat(ground: float = 0.0, zones=(), model: str = "paper", start=(0, 0, 1), end=(20, 0, 1),
+         **kw) -> scenarios.Scenario:
     """Level ground at `ground` (a 2x2 grid), the paper's limits (h_min 0.5, 60/30 degrees,
     L_min 1.5, L_max 40), N_m = 5 (20 in the safe model)."""
     g = terrain.grid([-1000.0, 1000.0], [-1000.0, 1000.0], np.full((2, 2), ground))
     return scenarios.make(
-        name="flat", terrain=g, zones=zones, start=(0, 0, 1), end=(20, 0, 1),
+        name="flat", terrain=g, zones=zones, start=start, end=end,
         lower=(-1000, -1000, 0), upper=(1000, 1000, 10), h_min=0.5, theta_max_deg=60,
         alpha_max_deg=30, l_min=1.5, l_max=40, constraint_model=model, **kw)
 
@@ -148,22 +149,26 @@ def test_partial_clearance_and_launch_leg():
     np.testing.assert_allclose(e.segment_terrain, [0.056, 0], atol=1e-6)
     # Safe: segment 1 is the launch leg, its samples before the first free waypoint only need
     # z >= 2 (all do); the waypoint itself (2.6) has clearance 0.6 >= 0.5: no violation.
+    # Level ground: no between-sample margin, only the float32 allowance 1e-5 (|h| + h_min).
     e = ev(p, flat(ground=2.0, model="safe"))
     np.testing.assert_allclose(e.segment_terrain, [0, 0], atol=1e-6)
-    # ... but a first free waypoint below h_min violates: (10,0,2.3): 1 - 2.3/2.5 = 0.08, the
-    # only violating sample of segment 1; segment 2 runs 2.3 -> 2.6 over 20 samples,
-    # z = 2.3 + 0.3 m/20: those with z < 2.5 (m = 1..13) violate by 1 - z/2.5.
+    eps = 1e-5 * 2.5
+    # ... but a first free waypoint below h_min violates: (10,0,2.3): 1 - 2.3/(2.5 + eps), the
+    # only violating sample of segment 1; segment 2 runs 2.3 -> 2.6 over 21 samples (both
+    # ends), z = 2.3 + 0.3 m/20: those with z < 2.5 + eps (m = 0..13) violate.
     p2 = [[0, 0, 2.2], [10, 0, 2.3], [20, 0, 2.6]]
     e = ev(p2, flat(ground=2.0, model="safe"))
-    zs = [2.3 + 0.3 * m / 20 for m in range(1, 21)]
-    v2 = [1 - z / 2.5 for z in zs if z < 2.5]
-    np.testing.assert_allclose(e.segment_terrain, [0.08, sum(v2) / len(v2)], atol=1e-6)
-    # A launch leg that dips below the ground violates by 1 - z / h: start at 2.2, first
-    # waypoint at (10,0,1.0): samples z = 2.2 - 1.2 m/20 < 2 for m >= 4 (m < 20), 1 - z/2.
+    zs = [2.3 + 0.3 * m / 20 for m in range(0, 21)]
+    v2 = [1 - z / (2.5 + eps) for z in zs if z < 2.5 + eps]
+    assert len(v2) == 14
+    np.testing.assert_allclose(e.segment_terrain, [1 - 2.3 / (2.5 + eps), sum(v2) / len(v2)],
+                               atol=1e-6)
+    # A launch leg that dips below the ground violates by 1 - z / (h + eps): start at 2.2,
+    # first waypoint at (10,0,1.0): samples z = 2.2 - 1.2 m/20 < 2 for m >= 4 (m < 20).
     p3 = [[0, 0, 2.2], [10, 0, 1.0], [20, 0, 2.6]]
     e = ev(p3, flat(ground=2.0, model="safe"))
-    zz = [2.2 - 1.2 * m / 20 for m in range(1, 20)]
-    v = [1 - z / 2.0 for z in zz if z < 2.0] + [1 - 1.0 / 2.5]
+    zz = [2.2 - 1.2 * m / 20 for m in range(0, 20)]
+    v = [1 - z / (2.0 + eps) for z in zz if z < 2.0 + eps] + [1 - 1.0 / (2.5 + eps)]
     assert e.segment_terrain[0] == pytest.approx(sum(v) / len(v), abs=1e-6)
 
 
@@ -271,7 +276,10 @@ def test_grad_finite(batch, model):
     # The gradient is the derivative: a central difference along it agrees.
     q = jnp.asarray(p[:1])
     u = gc[:1] / np.linalg.norm(gc[:1])
-    h = 1e-2
+    # The mean over violating samples jumps where a sample crosses its threshold: the step
+    # must stay below the distance to the nearest such jump (1e-2 crosses one on the safe
+    # model's denser samples; 1e-3 does not, and float32 noise is still far below it).
+    h = 1e-3
     lo, hi = (float(np.sum(np.asarray(_ev(q + s * h * u, sc).cv))) for s in (-1, 1))
     assert (hi - lo) / (2 * h) == pytest.approx(float(np.sum(gc[:1] * u)), rel=0.05)
 
