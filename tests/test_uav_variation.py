@@ -361,13 +361,16 @@ def test_vmap_over_keys_equals_loop():
                                    rtol=1e-6, atol=1e-5)
 
 
-def test_segment_altitude_clears_both_adjacent_segments():
+@pytest.mark.parametrize("model", ["paper", "safe"])
+def test_segment_altitude_clears_both_adjacent_segments(model):
     """The default altitude rule: after a draw, every terrain sample of the two segments that
-    meet at the mutated waypoint clears h_min (checked by the model's own evaluate), unless
-    the needed altitude is above the ceiling; and it is never below map + h_min."""
+    meet at the mutated waypoint clears what the model requires (h_min; in the safe model
+    plus its between-sample margin), checked by the model's own evaluate, unless the needed
+    altitude is above the ceiling; and it is never below map + h_min."""
     from uavjax import problem as uav_problem
+    from uavjax.terrain_bounds import FLOAT_MARGIN, segment_margin
 
-    sc = scenarios.get("scenario1")
+    sc = scenarios.get("scenario1", model)
     n = 64
     params = uv.PMParams()  # altitude="segment"
     children = population_paths(jax.random.key(11), n, sc)
@@ -386,8 +389,25 @@ def test_segment_altitude_clears_both_adjacent_segments():
     # segment j-1 ends at waypoint j, segment j starts there; the latter's last sample is
     # waypoint j+1 itself, which the rule cannot move: count it only where that one clears
     nxt = out[rows, j + 1]
-    nxt_ok = nxt[:, 2] - np.asarray(height(nxt[:, 0], nxt[:, 1], sc.terrain)) >= float(sc.h_min)
-    assert np.all(seg[rows, j - 1][below_ceiling] == 0.0)
+    h_nxt = np.asarray(height(nxt[:, 0], nxt[:, 1], sc.terrain))
+    need = float(sc.h_min)
+    if model == "safe":
+        m = np.asarray(segment_margin(jnp.asarray(w[:, :2]), jnp.asarray(nxt[:, :2]), sc.terrain,
+                                      sc.n_samples_safe))
+        need = need + m + FLOAT_MARGIN * np.maximum(1.0, np.abs(h_nxt) + float(sc.h_min))
+    nxt_ok = nxt[:, 2] - h_nxt >= need
+    # The safe model also samples segment j-1 at its start, waypoint j-1, which the rule
+    # cannot move either: count segment j-1 only where that one clears.
+    prv = out[rows, j - 1]
+    h_prv = np.asarray(height(prv[:, 0], prv[:, 1], sc.terrain))
+    prv_ok = np.ones(n, bool)
+    if model == "safe":
+        m = np.asarray(segment_margin(jnp.asarray(prv[:, :2]), jnp.asarray(w[:, :2]), sc.terrain,
+                                      sc.n_samples_safe))
+        req = np.where(j - 1 == 0, 0.0, float(sc.h_min))
+        prv_ok = prv[:, 2] - h_prv >= req + m + FLOAT_MARGIN * np.maximum(1.0, np.abs(h_prv) + float(sc.h_min))
+    assert np.all(seg[rows, j - 1][below_ceiling & prv_ok] == 0.0)
+    assert (below_ceiling & prv_ok).sum() > 4
     assert np.all(seg[rows, j][below_ceiling & nxt_ok] == 0.0)
     assert (below_ceiling & nxt_ok).sum() > 4
     assert below_ceiling.sum() > n // 4  # the check is not vacuous

@@ -47,6 +47,7 @@ from uavjax.engine.core import Population
 from uavjax.paths import to_decisions, to_path
 from uavjax.scenarios import Scenario
 from uavjax.terrain import height
+from uavjax.terrain_bounds import FLOAT_MARGIN, segment_margin
 
 __all__ = [
     "PMParams",
@@ -212,7 +213,10 @@ def _segment_altitude(paths, rows, j, new_xy, scenario: Scenario) -> jax.Array:
     ``z_a + t (z - z_a)``, which clears ``h(p_t) + c`` iff ``z >= z_a + (h(p_t) + c - z_a) / t``;
     segment ``j -> j+1`` at ``t < 1`` has altitude ``z + t (z_b - z)``, which clears iff
     ``z >= (h(p_t) + c - t z_b) / (1 - t)`` (its ``t = 1`` sample is waypoint ``j+1`` itself).
-    ``c = h_min``, except on the safe model's launch leg (``c = 0``).
+    ``c = h_min``, except on the safe model's launch leg (``c = 0`` before its end). In the
+    safe model ``c`` also carries what that model requires beyond it: the segment's
+    between-sample margin and the float32 allowance, and the outgoing segment is sampled at
+    ``t = 0`` too (the waypoint itself, under the outgoing segment's margin).
     """
     safe = scenario.constraint_model == "safe"
     n_m = scenario.n_samples_safe if safe else scenario.n_samples
@@ -220,16 +224,22 @@ def _segment_altitude(paths, rows, j, new_xy, scenario: Scenario) -> jax.Array:
     prev = paths[rows, j - 1]
     nxt = paths[rows, j + 1]
     p_in = prev[:, None, :2] + t[None, :, None] * (new_xy[:, None, :] - prev[:, None, :2])
-    t_out = t[:-1]
+    t_out = jnp.concatenate([jnp.zeros(1, t.dtype), t[:-1]]) if safe else t[:-1]
     p_out = new_xy[:, None, :] + t_out[None, :, None] * (nxt[:, None, :2] - new_xy[:, None, :])
     pts = jnp.concatenate([p_in, p_out], axis=1)
     # The barrier keeps the terrain kernel out of the reductions below: fused into a
     # reduction, XLA's CPU backend runs it unvectorised (measured 6x slower).
     h = jax.lax.optimization_barrier(height(pts[..., 0], pts[..., 1], scenario.terrain))
     h_in, h_out = h[:, :n_m], h[:, n_m:]
-    c_in = jnp.where((j == 1) & safe, 0.0, scenario.h_min)[:, None]
+    c_in = jnp.where((j == 1)[:, None] & safe & (t[None, :] < 1.0), 0.0, scenario.h_min)
+    c_out = jnp.broadcast_to(scenario.h_min, h_out.shape)
+    if safe:
+        m_in = segment_margin(prev[:, :2], new_xy, scenario.terrain, n_m)[:, None]
+        m_out = segment_margin(new_xy, nxt[:, :2], scenario.terrain, n_m)[:, None]
+        c_in = c_in + m_in + FLOAT_MARGIN * jnp.maximum(1.0, jnp.abs(h_in) + scenario.h_min)
+        c_out = c_out + m_out + FLOAT_MARGIN * jnp.maximum(1.0, jnp.abs(h_out) + scenario.h_min)
     need_in = prev[:, 2:3] + (h_in + c_in - prev[:, 2:3]) / t[None, :]
-    need_out = (h_out + scenario.h_min - t_out[None, :] * nxt[:, 2:3]) / (1.0 - t_out[None, :])
+    need_out = (h_out + c_out - t_out[None, :] * nxt[:, 2:3]) / (1.0 - t_out[None, :])
     return jnp.maximum(jnp.max(need_in, axis=1), jnp.max(need_out, axis=1, initial=-jnp.inf))
 
 
