@@ -38,7 +38,7 @@ _ANGLE_TOL_DEG = 1e-3
 # Work bounds of the terrain proofs: pieces per chunk, and halvings of an interval.
 _CHUNK = 1 << 21
 _MAX_HALVINGS = 48
-_MAX_PENDING = 1 << 24
+_MAX_PENDING = 1 << 22
 
 
 class Certificate(NamedTuple):
@@ -57,8 +57,7 @@ class Certificate(NamedTuple):
       nofly_segment, nofly_zone: where that minimum lies (-1 without zones).
       clearance_margin: a proven lower bound of ``min over the path of (pz - h) - required``
         (required = 0 on the launch leg before the first free waypoint, ``h_min`` from it
-        on), exact on a grid, within ``tolerance`` of the true minimum on the analytic map;
-        where the check fails, the margin of a point that fails.
+        on), exact on a grid, within ``tolerance`` of the true minimum on the analytic map.
       clearance_min: the same bound for ``pz - h`` from the first free waypoint on.
       clearance_at: arc length (3-D, from the start) of the point of ``clearance_margin``.
       clearance_segment: its segment.
@@ -288,11 +287,13 @@ def _grid_terrain(p: np.ndarray, terrain: GridTerrain, h_min: float) -> _Terrain
 
 
 def _analytic_terrain(p: np.ndarray, terrain: AnalyticTerrain, h_min: float, n0: int,
-                      tol: float) -> tuple[_Terrain, np.ndarray]:
+                      tol: float) -> _Terrain:
     """Proven minimum clearance on the analytic map by curvature bounds and halving.
 
-    Returns the per-path result and a per-path flag: ``True`` where a path's proof did not
-    finish within the work bounds (it then counts as not certified).
+    Branch and bound: an interval is settled once its lower bound is within ``tol`` of the
+    lowest point value found on its path so far; the others are halved. The minimum of the
+    settled bounds is then a lower bound of the true minimum and within ``tol`` of it.
+    Intervals still open when the work bounds run out count with their (weaker) bounds.
     """
     B, S = p.shape[0], p.shape[1] - 1
     flat = p.reshape(-1, 3)
@@ -300,47 +301,42 @@ def _analytic_terrain(p: np.ndarray, terrain: AnalyticTerrain, h_min: float, n0:
     a, b = flat[idx + idx // S], flat[idx + idx // S + 1]
     d = b - a
     dh2 = d[:, 0] ** 2 + d[:, 1] ** 2
-    items = [_waypoint_items(p, S, terrain)]
+
+    def bound(seg, t0, t1, c0, c1):
+        kappa = np.maximum(H1_CURVATURE, peak_curvature(
+            a[seg, 0], a[seg, 1], d[seg, 0], d[seg, 1], t0, t1, terrain, xp=np))
+        return np.minimum(c0, c1) - kappa * dh2[seg] * (t1 - t0) ** 2 / 8.0
+
+    first = _waypoint_items(p, S, terrain)
+    items = [first]
     grid = np.arange(n0 + 1) / n0
-    seg = np.repeat(idx, n0)
-    t0 = np.tile(grid[:-1], idx.size)
-    t1 = np.tile(grid[1:], idx.size)
     c_nodes = _clearance(p, np.repeat(idx, n0 + 1), np.tile(grid, idx.size), S, terrain)
     c_nodes = c_nodes.reshape(idx.size, n0 + 1)
+    req_nodes = np.where((idx[:, None] % S == 0) & (grid[None, :] < 1.0), 0.0, h_min)
+    best = np.minimum(_group_min(idx // S, (c_nodes - req_nodes).min(axis=1), B)[0],
+                      first[2] - h_min)  # lowest point margin per path
+    seg = np.repeat(idx, n0)
+    t0, t1 = np.tile(grid[:-1], idx.size), np.tile(grid[1:], idx.size)
     c0, c1 = c_nodes[:, :-1].reshape(-1), c_nodes[:, 1:].reshape(-1)
-    failed = np.zeros(B, bool)
     for _ in range(_MAX_HALVINGS):
-        if seg.size == 0:
+        if seg.size == 0 or 2 * seg.size > _MAX_PENDING:
             break
         launch = seg % S == 0
         req = np.where(launch, 0.0, h_min)
-        kappa = np.maximum(H1_CURVATURE, peak_curvature(
-            a[seg, 0], a[seg, 1], d[seg, 0], d[seg, 1], t0, t1, terrain, xp=np))
-        lb = np.minimum(c0, c1) - kappa * dh2[seg] * (t1 - t0) ** 2 / 8.0
-        done = lb >= req - tol
-        tl = np.where(c0 <= c1, t0, t1)
-        items.append((seg[done], tl[done], lb[done], launch[done]))
+        lb = bound(seg, t0, t1, c0, c1)
+        done = lb - req >= best[seg // S] - tol
+        items.append((seg[done], np.where(c0 <= c1, t0, t1)[done], lb[done], launch[done]))
         seg, t0, t1, c0, c1, req = (v[~done] for v in (seg, t0, t1, c0, c1, req))
         tm = 0.5 * (t0 + t1)
         cm = _clearance(p, seg, tm, S, terrain)
-        bad = cm < req - tol  # a point that fails: the path is refuted, stop proving it
-        items.append((seg[bad], tm[bad], cm[bad], (seg[bad] % S == 0)))
-        failed[seg[bad] // S] = True
-        go = ~failed[seg // S]
-        seg, t0, t1, c0, c1, tm, cm = (v[go] for v in (seg, t0, t1, c0, c1, tm, cm))
-        if 2 * seg.size > _MAX_PENDING:
-            break
+        items.append((seg, tm, cm, seg % S == 0))
+        np.minimum.at(best, seg // S, cm - req)
         seg = np.concatenate([seg, seg])
         t0, t1 = np.concatenate([t0, tm]), np.concatenate([tm, t1])
         c0, c1 = np.concatenate([c0, cm]), np.concatenate([cm, c1])
-    unfinished = np.zeros(B, bool)
-    if seg.size:  # out of work: what is left is not proven
-        launch = seg % S == 0
-        lb = np.minimum(c0, c1) - np.maximum(H1_CURVATURE, peak_curvature(
-            a[seg, 0], a[seg, 1], d[seg, 0], d[seg, 1], t0, t1, terrain, xp=np)) * dh2[seg] * (t1 - t0) ** 2 / 8.0
-        items.append((seg, t0, lb, launch))
-        unfinished[seg // S] = True
-    return _combine(B, S, h_min, items), unfinished & ~failed
+    if seg.size:  # out of work: the open intervals count with the bounds they have
+        items.append((seg, t0, bound(seg, t0, t1, c0, c1), seg % S == 0))
+    return _combine(B, S, h_min, items)
 
 
 # ------------------------------------------------------------------------------- the check
@@ -405,8 +401,8 @@ def certify(paths: Any, scenario: Scenario, tolerance: float | None = None) -> C
     l_max = sc["l_max"] if scenario.constraint_model == "safe" else math.inf
 
     nofly_margin, nofly_segment, nofly_zone, nofly_ok = _nofly(p64, zones_xy, zones_r, tol)
-    ter, unfinished, method = _terrain(p64, scenario, sc["h_min"], tol)
-    clearance_ok = (ter.margin >= -tol) & ~unfinished
+    ter, method = _terrain(p64, scenario, sc["h_min"], tol)
+    clearance_ok = ter.margin >= -tol
     geo = _geometry(p64, scenario, sc, l_max, tol)
     certified = (nofly_ok & clearance_ok & geo["turn_ok"] & geo["climb_ok"] & geo["length_ok"]
                  & geo["bounds_ok"] & geo["endpoints_ok"])
@@ -450,14 +446,14 @@ def _terrain(p64, scenario, h_min, tol):
     terrain = to64(scenario.terrain)
     if B == 0:
         z = np.zeros(0)
-        return _Terrain(z, np.zeros(0, int), z, z, z), np.zeros(0, bool), ""
+        return _Terrain(z, np.zeros(0, int), z, z, z), ""
     if isinstance(terrain, GridTerrain):
-        return (_grid_terrain(p64, terrain, h_min), np.zeros(B, bool),
+        return (_grid_terrain(p64, terrain, h_min),
                 "grid: exact minimum of the piecewise-quadratic clearance between grid lines")
     n0 = max(1, int(scenario.n_samples_safe))
-    ter, unfinished = _analytic_terrain(p64, terrain, h_min, n0, tol)
-    return ter, unfinished, (f"analytic: curvature bound per interval, halved until "
-                             f"conclusive (tolerance {tol:.3g} {scenario.units})")
+    return (_analytic_terrain(p64, terrain, h_min, n0, tol),
+            f"analytic: curvature bound per interval, halved until within the tolerance "
+            f"({tol:.3g} {scenario.units}) of the lowest point")
 
 
 def _geometry(p64, scenario, sc, l_max, tol) -> dict:
@@ -488,7 +484,7 @@ def _geometry(p64, scenario, sc, l_max, tol) -> dict:
     lo = np.asarray(scenario.lower, np.float64)
     hi = np.asarray(scenario.upper, np.float64)
     free = p64[:, 1:-1]
-    excess = np.maximum(np.maximum(lo - free, free - hi), 0).reshape(B, -1)
+    excess = np.maximum(np.maximum(lo - free, free - hi), 0).reshape(B, free[0].size if B else 0)
     out["bounds_excess"] = excess.max(axis=-1) if B else np.zeros(0)
     out["bounds_ok"] = out["bounds_excess"] <= tol
     start = np.asarray(scenario.start, np.float64)
