@@ -19,16 +19,17 @@ last term stops the shortening from raising the mean clearance ``f2`` above its 
   step (projected gradient), so every iterate lies in the box.
 * ``steps`` Adam steps, learning rate ``lr`` with a cosine decay to 0, in one ``lax.scan``
   under ``jit`` (no Python loop; compiled once per scenario structure and ``steps``).
-* The penalty and the feasibility test add to the scenario's own constraints a second,
-  certification-like evaluation: the ``safe`` model (exact segment-circle zone test, launch
-  leg only above the ground) with ``dense_samples`` (40) terrain samples per segment, and
-  ``L_max`` only if the scenario's model has it. Shortening a path is exactly what slips it
-  between the paper model's 5 samples per segment.
+* The penalty and the feasibility test add to the scenario's own constraints a second
+  evaluation under the certified ``safe`` model (exact zone test, proven terrain margin
+  between its samples, launch leg only above the ground) with at least ``dense_samples``
+  (40) samples per segment, and ``L_max`` only if the scenario's model has it. An iterate
+  feasible there passes :func:`~uavjax.certify.certify` by construction; shortening a path
+  is exactly what slips it between the paper model's 5 samples per segment.
 * The scan keeps the best *acceptable* iterate: feasible (``cv == 0`` under the scenario's
-  model and under the dense sampling) and no worse than the input on either objective (``f1 <= f1_0`` and
-  ``f2 <= f2_0``); "not worse on both objectives" (issue 8) is read as "no objective gets
-  worse", so the polished path weakly dominates the input and never trades one objective
-  for the other. Among acceptable iterates the one with the smallest ``f1`` wins.
+  model and under the certified one) and no worse than the input on either objective
+  (``f1 <= f1_0`` and ``f2 <= f2_0``), so the polished path weakly dominates the input and
+  never trades one objective for the other. Among acceptable iterates the one with the
+  smallest ``f1`` wins.
 * Safety: if the input passes :func:`uavjax.problem.certify`, the polished path must pass it
   too (the paper model checks terrain and zones only at samples, and shortening a path is
   exactly what slips it between them), else it is rejected.
@@ -84,22 +85,18 @@ def acceptable(f: jax.Array, cv: jax.Array, f0: jax.Array) -> jax.Array:
     return (cv == 0.0) & jnp.all(f <= f0, axis=-1)
 
 
-def _scan(
-    free0: jax.Array,
-    scenario: Scenario,
-    lr: jax.Array,
-    penalty: jax.Array,
-    steps: int,
-    dense_samples: int,
-):
-    # The penalty and the feasibility test also look at the constraints the way `certify`
-    # does: the safe model's exact segment-circle zone test, dense terrain samples, the launch
-    # leg only above the ground; L_max only where the scenario's own model has it.
-    dense = scenario.replace(
+def _certified_twin(scenario: Scenario, dense_samples: int) -> Scenario:
+    """The scenario under the certified model, sampled at least ``dense_samples`` times per
+    segment; ``L_max`` only where the scenario's own model has it."""
+    return scenario.replace(
         constraint_model="safe",
         n_samples_safe=max(scenario.n_samples_safe, dense_samples),
         l_max=scenario.l_max if scenario.constraint_model == "safe" else jnp.float32(1e30),
     )
+
+
+def _box(scenario: Scenario):
+    """``to_path(u)`` from box-normalised free waypoints, and the inverse map of a path."""
     lo = scenario.lower.astype(jnp.float32)
     span = scenario.upper.astype(jnp.float32) - lo
     span = jnp.where(span > 0, span, 1.0)  # a flat box axis stays put (its u is clipped)
@@ -109,7 +106,20 @@ def _scan(
     def to_path(u):
         return jnp.concatenate([start, lo + u * span, end], axis=0)
 
-    ev0 = evaluate(to_path((free0 - lo) / span), scenario)
+    return to_path, lambda free: (free - lo) / span
+
+
+def _scan(
+    free0: jax.Array,
+    scenario: Scenario,
+    lr: jax.Array,
+    penalty: jax.Array,
+    steps: int,
+    dense_samples: int,
+):
+    dense = _certified_twin(scenario, dense_samples)
+    to_path, to_u = _box(scenario)
+    ev0 = evaluate(to_path(to_u(free0)), scenario)
     f0 = ev0.objectives
 
     def loss(u):
@@ -119,7 +129,7 @@ def _scan(
         # The f2 guard aims a hair below f2_0, so that rounding does not decide acceptance.
         f2_excess = jnp.maximum(ev.objectives[1] - f0[1] * (1.0 - 1e-4), 0.0)
         value = ev.objectives[0] + penalty * (jnp.sum(g + g * g) + f2_excess + f2_excess**2)
-        # cv of both samplings: an iterate counts as feasible only if both are 0.
+        # cv of both models: an iterate counts as feasible only if both are 0.
         return value, ev._replace(cv=jnp.sum(g))
 
     opt = optax.chain(
@@ -127,7 +137,7 @@ def _scan(
         optax.scale_by_schedule(optax.cosine_decay_schedule(1.0, max(steps, 1))),
         optax.scale(-1.0),
     )
-    u0 = jnp.clip((free0 - lo) / span, 0.0, 1.0)
+    u0 = jnp.clip(to_u(free0), 0.0, 1.0)
 
     def keep(u, ev, best_u, best_f1):
         better = acceptable(ev.objectives, ev.cv, f0) & (ev.objectives[0] < best_f1)
@@ -192,20 +202,7 @@ def polish(
     cv0, cv1 = float(cv0), float(cv1)
     cert = certify(np.stack([p, cand]), scenario)
     before_cert, after_cert = (bool(c) for c in np.asarray(cert.certified))
-    if not bool(found):
-        ok, reason = False, (
-            "rejected: no iterate was feasible and better on f1 without a worse f2"
-            f" (last iterate cv = {cv1:.4g}, f = ({f1_[0]:.4f}, {f1_[1]:.4f}))"
-        )
-    elif before_cert and not after_cert:
-        ok, reason = False, (
-            "rejected: the input is certified but the polished path is not ("
-            + "; ".join(cert.reasons(1)) + ")"
-        )
-    else:
-        ok, reason = True, (
-            f"accepted: f1 {f0[0]:.4f} -> {f1_[0]:.4f}, f2 {f0[1]:.4f} -> {f1_[1]:.4f}, cv 0"
-        )
+    ok, reason = _verdict(bool(found), before_cert, after_cert, cert, f0, f1_, cv1)
     return PolishResult(
         path=cand if ok else p,
         before_objectives=f0,
@@ -218,3 +215,14 @@ def polish(
         after_certified=after_cert,
         reason=reason,
     )
+
+
+def _verdict(found, before_cert, after_cert, cert, f0, f1_, cv1) -> tuple[bool, str]:
+    """Accept the candidate or say in one line why not."""
+    if not found:
+        return False, ("rejected: no iterate was feasible and better on f1 without a worse f2"
+                       f" (last iterate cv = {cv1:.4g}, f = ({f1_[0]:.4f}, {f1_[1]:.4f}))")
+    if before_cert and not after_cert:
+        return False, ("rejected: the input is certified but the polished path is not ("
+                       + "; ".join(cert.reasons(1)) + ")")
+    return True, f"accepted: f1 {f0[0]:.4f} -> {f1_[0]:.4f}, f2 {f0[1]:.4f} -> {f1_[1]:.4f}, cv 0"
