@@ -21,7 +21,7 @@ from reliability_helpers import assert_one_line, easy, main, tree_digest, write_
 from uavjax import api, scenarios
 from uavjax.scenarios import ScenarioError
 
-TINY = ["--runs", "2", "--generations", "2", "--pop-size", "8", "--quiet", "--no-plot"]
+TINY = ["--runs", "3", "--generations", "2", "--pop-size", "8", "--quiet", "--no-plot"]
 
 
 # ------------------------------------------------------------------------- arguments
