@@ -336,7 +336,8 @@ def _run(args, scen, folder: RunFolder, formats: list[str], argv: list[str]) -> 
     summary = _summary(args, label, scen, result, info, note, polish_report, t_wall)
     _write_results(folder, result, info)
     if formats:
-        summary["exported"] = _export(args, scen, folder, label, chosen, formats)
+        summary["exported"] = _export(args, scen, folder, label, chosen, formats,
+                                      bool(info["feasible"][info["median_run"]]))
     from uavjax.provenance import atomic_write_json
 
     atomic_write_json(os.path.join(folder.partial, "summary.json"), summary)
@@ -440,10 +441,12 @@ def _write_results(folder: RunFolder, result, info) -> None:
                      **{f"history_{k}": v for k, v in result.history.items()})
 
 
-def _export(args, scen, folder: RunFolder, label: str, chosen, formats: list[str]) -> list[str]:
+def _export(args, scen, folder: RunFolder, label: str, chosen, formats: list[str], feasible: bool) -> list[str]:
     if chosen is None:
-        raise UsageError("--export: no certified path in the median-HV run (see the NOT CERTIFIED line); "
-                         "nothing written (--force exports the uncertified knee)")
+        hint = ("--force exports the uncertified knee" if feasible
+                else "the run has no feasible member, so not even --force has a path to export")
+        raise UsageError(f"--export: no certified path in the median-HV run (see the NOT CERTIFIED line); "
+                         f"nothing written ({hint})")
     from uavjax import export as uav_export
 
     try:
