@@ -203,7 +203,7 @@ def choose_path(info: dict, result, problem, pick: str | int = "knee", force: bo
         members = np.flatnonzero(mask)
         members = members[np.argsort(result.objectives[m, members, 0], kind="stable")]
         if not 0 <= int(pick) < members.size:
-            what = "certified members" if certified else "members"
+            what = ("certified " if certified else "") + ("member" if members.size == 1 else "members")
             raise ChoiceError(f"{pick}: the median-HV run's front has {members.size} {what} "
                               f"(0..{members.size - 1})")
         member = int(members[int(pick)])

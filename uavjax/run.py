@@ -86,6 +86,8 @@ def build_parser() -> argparse.ArgumentParser:
         description="Plan gliding-UAV paths with ANSGA-III-PPS (Shen et al. 2021) and its peers. "
                     "The path shown and exported is the knee among the certified members of the "
                     "median-HV run's final front.",
+        epilog="Exit status: 0 done; 2 bad input (one line on stderr, nothing written); 130 "
+               "interrupted (the checkpoint stays in OUT.partial: continue with --resume OUT).",
     )
     p.add_argument("scenario", nargs="?", help="built-in name (scenario1|2|3) or a .toml file")
     p.add_argument("--list", action="store_true", help="list scenarios and algorithms, then exit")
