@@ -397,7 +397,7 @@ def test_resume_same_values_are_not_a_conflict_but_a_changed_file_is(tmp_path):
     out, part = _partial(tmp_path, scen)
     scen.write_text(easy() + "\n[[zones]]\nx = 150.0\ny = 150.0\nr = 10.0\n")
     before = tree_digest(part)
-    rc, _, err = main("--resume", out, "--runs", "2", "--generations", "2")
+    rc, _, err = main("--resume", out, "--runs", "3", "--generations", "2")
     assert_one_line(rc, err, "--resume", "has changed", "fingerprint")
     assert tree_digest(part) == before
 
