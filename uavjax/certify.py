@@ -104,6 +104,11 @@ class Certificate(NamedTuple):
     limits: dict
     method: str = ""
 
+    def take(self, index: Any) -> Certificate:
+        """The certificate of the paths at ``index`` (any NumPy index into the batch)."""
+        return self._replace(**{k: np.asarray(getattr(self, k))[index] for k in self._fields
+                                if k not in ("limits", "method")})
+
     @property
     def tolerance(self) -> float:
         """The absolute tolerance of the length and clearance checks."""
