@@ -216,8 +216,7 @@ def batched_evaluate(prob):
     import jax
 
     def ev(x, data):
-        with prob.bind(data):
-            return jax.vmap(prob.evaluate)(x)
+        return jax.vmap(prob.evaluate, in_axes=(0, None))(x, data)
 
     return ev
 

@@ -14,6 +14,8 @@ child process: once at level 0 (as the tests compile) and once at XLA's default 
     PYTHONPATH=. python scripts/check_identity.py save after.npz
     python scripts/check_identity.py compare before.npz after.npz   # exit 1 on any difference
 
+``save --levels O0`` runs level 0 only (quicker), to compare with ``compare --subset``.
+
 ``compare`` uses ``np.array_equal`` on every array (NaN counted equal to NaN at the same place):
 bit-identical or it names what differs.
 """
@@ -81,10 +83,10 @@ def sweep() -> dict[str, np.ndarray]:
     return arrays
 
 
-def save(path: str) -> None:
+def save(path: str, levels: tuple[str, ...] = ("O0", "default")) -> None:
     """Run the sweep at XLA optimisation level 0 and at the default level; save both."""
     merged: dict[str, np.ndarray] = {}
-    for level in ("O0", "default"):
+    for level in levels:
         env = dict(os.environ)
         flags = env.get("XLA_FLAGS", "").replace("--xla_backend_optimization_level=0", "").strip()
         if level == "O0":
@@ -100,11 +102,14 @@ def save(path: str) -> None:
     print(f"saved {len(merged)} arrays to {path}")
 
 
-def compare(a_path: str, b_path: str) -> int:
-    """0 when both files hold the same arrays, bit for bit; else 1, naming each difference."""
+def compare(a_path: str, b_path: str, subset: bool = False) -> int:
+    """0 when both files hold the same arrays, bit for bit; else 1, naming each difference.
+
+    With ``subset``, arrays of ``a`` missing from ``b`` (a sweep at fewer levels) are allowed.
+    """
     with np.load(a_path) as a, np.load(b_path) as b:
         keys_a, keys_b = set(a.files), set(b.files)
-        bad = [f"only in {a_path}: {k}" for k in sorted(keys_a - keys_b)]
+        bad = [] if subset else [f"only in {a_path}: {k}" for k in sorted(keys_a - keys_b)]
         bad += [f"only in {b_path}: {k}" for k in sorted(keys_b - keys_a)]
         for k in sorted(keys_a & keys_b):
             x, y = a[k], b[k]
@@ -122,17 +127,20 @@ def compare(a_path: str, b_path: str) -> int:
 def main() -> int:
     p = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     sub = p.add_subparsers(dest="cmd", required=True)
-    sub.add_parser("save").add_argument("out")
+    sv = sub.add_parser("save")
+    sv.add_argument("out")
+    sv.add_argument("--levels", default="O0,default", help="comma-separated: O0, default")
     c = sub.add_parser("compare")
     c.add_argument("a")
     c.add_argument("b")
+    c.add_argument("--subset", action="store_true", help="b may lack arrays of a")
     sub.add_parser("_child").add_argument("out")
     args = p.parse_args()
     if args.cmd == "save":
-        save(args.out)
+        save(args.out, tuple(args.levels.split(",")))
         return 0
     if args.cmd == "compare":
-        return compare(args.a, args.b)
+        return compare(args.a, args.b, args.subset)
     np.savez(args.out, **sweep())
     return 0
 

@@ -37,30 +37,33 @@ def main():
     prob = UAVProblem(scenarios.get(args.scenario))
     alg = registry.build("ansga3-pps", prob, 100, 500)
     keys = run_keys(0, args.runs)
-    state = jax.jit(jax.vmap(alg.init))(keys)
+    data = alg.data
+    state = jax.jit(jax.vmap(alg.init, in_axes=(0, None)))(keys, data)
     # advance a little so that the state is typical (pull stage not needed for timing)
-    step = jax.jit(jax.vmap(alg.step))
+    step = jax.jit(jax.vmap(alg.step, in_axes=(0, 0, None)))
     for i in range(30):
-        state = step(state, keys + i)
+        state = step(state, keys + i, data)
     pop = state.pop
     pool_f = jnp.concatenate([pop.f, pop.f + 0.01], axis=1)
     pool_cv = jnp.concatenate([pop.cv, pop.cv], axis=1)
     results = {}
-    results["evaluate 100 paths/run"] = timeit(jax.jit(jax.vmap(prob.evaluate)), pop.x)
+    results["evaluate 100 paths/run"] = timeit(
+        jax.jit(jax.vmap(prob.evaluate, in_axes=(0, None))), pop.x, data)
     from uavjax.algorithms import uav_variation as uv
 
-    off = jax.jit(jax.vmap(lambda k, p: uv.uav_offspring(k, p, jnp.bool_(False), prob.scenario, uv.PMParams())))
-    results["offspring (crossover + mutation)"] = timeit(off, keys, pop)
+    off = jax.jit(jax.vmap(lambda k, p, d: uv.uav_offspring(k, p, jnp.bool_(False), d, uv.PMParams()),
+                           in_axes=(0, 0, None)))
+    results["offspring (crossover + mutation)"] = timeit(off, keys, pop, data)
     results["nd_rank 200"] = timeit(jax.jit(jax.vmap(sorting.nd_rank)), pool_f, pool_cv)
     sel = jax.jit(jax.vmap(lambda k, f, c, r: survival.nsga3_select(k, f, c, c > 0, 100, r, None)))
-    results["nsga3_select 200->100"] = timeit(sel, keys, pool_f, pool_cv, state.refs)
+    results["nsga3_select 200->100"] = timeit(sel, keys, pool_f, pool_cv, state.selection)
     pts, gap = refpoints.das_dennis(100, 2)
     fn = jax.vmap(lambda f: refpoints.normalise(f, jnp.ones(f.shape[0], bool), jnp.min(f, 0)))(pop.f)
     ad = jax.jit(jax.vmap(lambda r, f: refpoints.adapt(r, f, gap, pts.shape[0])))
-    results["adapt refs"] = timeit(ad, state.refs, fn)
+    results["adapt refs"] = timeit(ad, state.selection, fn)
     hv = jax.jit(jax.vmap(lambda f, c: metrics.platemo_hv(f, c, jnp.array([3.5, 3.5]))))
     results["record HV"] = timeit(hv, pop.f, pop.cv)
-    results["whole step"] = timeit(step, state, keys)
+    results["whole step"] = timeit(step, state, keys, data)
     for k, v in results.items():
         print(f"{k:36s} {v:8.2f} ms")
 

@@ -15,10 +15,10 @@ def scan_runner(alg, gens):
     engine's runner."""
 
     def one(key):
-        s = alg.init(key)
+        s = alg.init(key, alg.data)
 
         def body(s, k):
-            s = alg.step(s, k)
+            s = alg.step(s, k, alg.data)
             return s, alg.record(s)
 
         s, rec = jax.lax.scan(body, s, jax.random.split(key, gens))

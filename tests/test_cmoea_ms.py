@@ -274,14 +274,14 @@ def test_variation_hook_receives_context():
     seen = {}
 
     def variation(key, pop, ctx):
-        seen["keys"] = sorted(ctx)
-        seen["fitness_shape"] = ctx["fitness"].shape
+        seen["set"] = sorted(k for k, v in ctx._asdict().items() if v is not None)
+        seen["fitness_shape"] = ctx.fitness.shape
         return pop.x[::-1]  # copies: the population can only keep its own members
 
     alg = cm.make_cmoea_ms(prob, 8, 10, variation=variation)
     s0 = alg.init(jax.random.PRNGKey(0))
     s1 = jax.jit(alg.step)(s0, jax.random.PRNGKey(1))
-    assert seen["keys"] == ["fitness", "push", "stage", "t"] and seen["fitness_shape"] == (8,)
+    assert seen["set"] == ["fitness", "push", "stage", "t"] and seen["fitness_shape"] == (8,)
     x0 = {tuple(r) for r in np.asarray(s0.pop.x)}
     assert {tuple(r) for r in np.asarray(s1.pop.x)} <= x0
     assert int(s1.t) == 1

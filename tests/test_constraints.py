@@ -6,12 +6,13 @@ import numpy as np
 import pytest
 
 from uavjax.engine.constraints import (
+    DOMINATION,
     PPSParams,
-    constraint_domination,
     pps_feasibility,
     pps_init,
     pps_update,
 )
+from uavjax.engine.core import Population
 
 
 def _pop(ideal, nadir, cv):
@@ -106,8 +107,10 @@ def test_pps_feasibility_stages():
     pull = push._replace(push=jnp.bool_(False), epsilon=jnp.float32(0.3))
     inf, _ = pps_feasibility(pull, cv, g, (1,))
     np.testing.assert_array_equal(np.asarray(inf), [True, False, False, False])
-    inf, order = constraint_domination(cv)
+    pop = Population(x=jnp.zeros((4, 1)), f=jnp.zeros((4, 2)), g=g, cv=cv)
+    inf, order = DOMINATION.judge(DOMINATION.init(2), pop)
     np.testing.assert_array_equal(np.asarray(inf), [True, True, False, True])
+    np.testing.assert_array_equal(np.asarray(order), np.asarray(cv))
 
 
 @pytest.mark.parametrize("n_runs", [3])

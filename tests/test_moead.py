@@ -111,20 +111,20 @@ def test_replacement_rule_matches_platemo(pull):
         # deterministic offspring: a reflected, shrunk copy of the population
         return 0.5 * (pop.x[::-1] + jnp.array([0.55, 2.5]))
 
-    alg = make_pps(prob, n, 50, T=n, delta=1.0, nr=n, variation=variation)
-    s = alg.init(jax.random.PRNGKey(3))
+    alg = make_pps(prob, n, 50, T=n, neighbour_prob=1.0, nr=n, variation=variation)
+    s = alg.init(jax.random.PRNGKey(3), None)
     if pull:  # pretend the switch happened; the update then applies Formula 15 to eps = 2
-        s = s._replace(pps=s.pps._replace(push=jnp.bool_(False), epsilon=jnp.float32(2.0)))
+        s = s._replace(handler=s.handler._replace(push=jnp.bool_(False), epsilon=jnp.float32(2.0)))
     s1 = jax.jit(alg.step)(s, jax.random.PRNGKey(4))
-    assert bool(s1.pps.push) == (not pull)
-    xo = np.asarray(variation(None, s.pop, {}))
+    assert bool(s1.handler.push) == (not pull)
+    xo = np.asarray(variation(None, s.pop, None))
     off = prob.evaluate(jnp.asarray(xo))
     from uavjax.engine.refpoints import das_dennis
 
     W = das_dennis(n, 2)[0]
     x, f, cv, z = _np_generation(np.asarray(s.pop.x), np.asarray(s.pop.f), np.asarray(s.pop.cv),
                                  np.asarray(s.z), W, xo, np.asarray(off.f), np.asarray(off.cv),
-                                 not pull, float(s1.pps.epsilon), n)
+                                 not pull, float(s1.handler.epsilon), n)
     np.testing.assert_allclose(np.asarray(s1.pop.x), x, rtol=1e-6)
     np.testing.assert_allclose(np.asarray(s1.pop.cv), cv, rtol=1e-6)
     np.testing.assert_allclose(np.asarray(s1.z), z, rtol=1e-6)

@@ -66,15 +66,12 @@ def test_q_masks_against_direct():
     n, n_w = 7, 6
     terr = np.where(rng.random((n, n_w - 1)) < 0.5, 0.0, rng.random((n, n_w - 1)) + 1e-3)
     nofly = np.where(rng.random((n, n_w - 1)) < 0.5, 0.0, rng.random((n, n_w - 1)) + 1e-3)
-    q3, q5 = uv.q_masks({"seg_terrain": jnp.asarray(terr), "seg_nofly": jnp.asarray(nofly)})
+    q3, q5 = uv.q_masks({"segment_terrain": jnp.asarray(terr), "segment_nofly": jnp.asarray(nofly)})
     for i in range(n):
         assert q3[i, 0] and q5[i, 0]
         for j in range(1, n_w):
             assert bool(q3[i, j]) == (terr[i, j - 1] == 0.0)
             assert bool(q5[i, j]) == (nofly[i, j - 1] == 0.0)
-    # problem.py's key names give the same masks
-    q3b, q5b = uv.q_masks({"segment_terrain": jnp.asarray(terr), "segment_nofly": jnp.asarray(nofly)})
-    assert np.array_equal(q3, q3b) and np.array_equal(q5, q5b)
 
 
 def test_nofly_rule_point_on_deepest_zone_circle():
@@ -306,7 +303,7 @@ def _parents(sc, key, n, satisfied: bool):
     seg = jnp.zeros((n, 19)) if satisfied else jnp.ones((n, 19))
     return Population(x=x, f=jnp.zeros((n, 2)), g=jnp.zeros((n, 5)),
                       cv=jax.random.uniform(jax.random.fold_in(key, 1), (n,)),
-                      aux={"seg_terrain": seg, "seg_nofly": seg})
+                      aux={"segment_terrain": seg, "segment_nofly": seg})
 
 
 def test_uav_offspring_properties():

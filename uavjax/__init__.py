@@ -9,16 +9,8 @@ them (:mod:`uavjax.algorithms`), the metrics (:mod:`uavjax.metrics`) and the use
 
 from uavjax.api import optimize
 from uavjax.engine.core import Algorithm, Population, Problem
+from uavjax.engine.registry import names as algorithms_list
 from uavjax.engine.runner import Result
-
-
-def algorithms_list() -> list[str]:
-    """Names of every registered algorithm (generic and UAV)."""
-    import uavjax.algorithms.uav  # noqa: F401  (registers the UAV compositions)
-    from uavjax.engine import registry
-
-    return registry.names()
-
 
 __all__ = ["Algorithm", "Population", "Problem", "Result", "algorithms_list", "optimize"]
 __version__ = "0.1.0"

@@ -26,7 +26,7 @@ last term stops the shortening from raising the mean clearance ``f2`` above its 
   between the paper model's 5 samples per segment.
 * The scan keeps the best *acceptable* iterate: feasible (``cv == 0`` under the scenario's
   model and under the dense sampling) and no worse than the input on either objective (``f1 <= f1_0`` and
-  ``f2 <= f2_0``); "not worse on both objectives" (issue 8) is read as "no objective gets
+  ``f2 <= f2_0``); "not worse on both objectives" is read as "no objective gets
   worse", so the polished path weakly dominates the input and never trades one objective
   for the other. Among acceptable iterates the one with the smallest ``f1`` wins.
 * Safety: if the input passes :func:`uavjax.problem.certify`, the polished path must pass it

@@ -27,11 +27,9 @@ import jax.numpy as jnp
 from uavjax import paths as uav_paths
 from uavjax import problem as uav_problem
 from uavjax.algorithms import uav_variation as uv
-from uavjax.engine import operators, sorting
-from uavjax.engine.constraints import PPSParams
-from uavjax.engine.core import Problem
-from uavjax.engine.ga import make_ga
-from uavjax.engine.registry import register
+from uavjax.engine import constraints, ga, operators, sorting
+from uavjax.engine.cmoea_ms import make_cmoea_ms
+from uavjax.engine.core import Algorithm, Problem
 from uavjax.scenarios import Scenario
 
 #: Index of the no-fly-zone constraint g5 among (g1..g5): the push stage's only judge.
@@ -79,7 +77,7 @@ class UAVProblem(Problem):
 
         def evaluate(x, scen):
             ev = uav_problem.evaluate(uav_paths.to_path(x, scen), scen)
-            aux = {"seg_terrain": ev.segment_terrain, "seg_nofly": ev.segment_nofly}
+            aux = {"segment_terrain": ev.segment_terrain, "segment_nofly": ev.segment_nofly}
             return ev.objectives, ev.constraints, aux
 
         super().__init__(evaluate, lower, upper, name=scenario.name, data=padded)
@@ -90,7 +88,7 @@ class UAVProblem(Problem):
 
     @property
     def scenario(self) -> Scenario:
-        """The (zone-padded) scenario; inside the compiled loop, its traced argument."""
+        """The (zone-padded) scenario, the problem's data."""
         return self.data
 
     def to_paths(self, decisions):
@@ -98,15 +96,18 @@ class UAVProblem(Problem):
         return uav_paths.to_path(jnp.asarray(decisions), self.scenario)
 
 
-def _pm_variation(problem: UAVProblem, params: uv.PMParams, always_pull: bool = False):
+def _pm_variation(params: uv.PMParams, always_pull: bool = False) -> ga.Variation:
+    """Single-point crossover + the preference-point mutation; ``always_pull`` gives the
+    pull-stage form in every generation (for handlers without a push stage)."""
+
     def variation(key, pop, ctx):
-        push = jnp.bool_(False) if always_pull else ctx["push"]
-        return uv.uav_offspring(key, pop, push, problem.scenario, params)
+        push = jnp.bool_(False) if always_pull else ctx.push
+        return uv.uav_offspring(key, pop, push, ctx.data, params)
 
     return variation
 
 
-def _de_variation(problem: UAVProblem, F: float, rate: float, knee_base: bool):
+def _de_variation(problem: UAVProblem, F: float, rate: float, knee_base: bool) -> ga.Variation:
     """Single-point crossover on the waypoint sequence, then DE on the child.
 
     DE/rand/1 (``v = x_r1 + F (x_r2 - x_r3)``) or DE/best/1 with the population's knee point as
@@ -126,110 +127,102 @@ def _de_variation(problem: UAVProblem, F: float, rate: float, knee_base: bool):
         child = operators.single_point_crossover(k3, a, b).reshape(n, d)
         r = operators.random_indices(k4, n, n, 3)
         if knee_base:
-            ranks = sorting.nd_rank(pop.f, pop.cv)
             from uavjax.metrics import knee
 
-            best = pop.x[knee(pop.f, ranks == 0)]
-            out = operators.de_best_1(k5, child, best, pop.x[r[:, 0]], pop.x[r[:, 1]],
-                                      problem.lower, problem.upper, F=F, CR=rate)
-        else:
-            out = operators.de_rand_1(k5, child, pop.x[r[:, 0]], pop.x[r[:, 1]], pop.x[r[:, 2]],
-                                      problem.lower, problem.upper, F=F, CR=rate)
-        return out
+            best = pop.x[knee(pop.f, sorting.nd_rank(pop.f, pop.cv) == 0)]
+            return operators.de_best_1(k5, child, best, pop.x[r[:, 0]], pop.x[r[:, 1]],
+                                       problem.lower, problem.upper, F=F, CR=rate)
+        return operators.de_rand_1(k5, child, pop.x[r[:, 0]], pop.x[r[:, 1]], pop.x[r[:, 2]],
+                                   problem.lower, problem.upper, F=F, CR=rate)
 
     return variation
 
 
-def _table3_pps(generations: int, **overrides) -> PPSParams:
-    base = PPSParams(generations=generations, tc_ratio=0.6, alpha=0.95, delta=0.1, tau=0.1,
-                     cp=2.0, l=20)
-    return base._replace(**overrides)
-
+#: Table 3's local mutation rate ``P_l``.
+TABLE3_LOCAL_RATE = 0.5
 
 #: Draws of the preference-point mutation per child, as a share of N_w. Table 3's P_l = 0.5
 #: (10 draws) leaves 9 of 30 scenario3 runs infeasible; 1.0 (20 draws) ends all 30 feasible
 #: (measured; docs/paper-notes.md, "Departure: the local mutation rate"). ``local_rate=0.5``
-#: restores Table 3.
+#: restores Table 3. The DE ablations keep Table 3's rate as their crossover rate: the
+#: departure was measured for the preference-point mutation only.
 LOCAL_RATE = 1.0
 
-
-def _split_options(options: dict) -> tuple[dict, dict]:
-    pm_keys = set(uv.PMParams._fields)
-    pm = {k: options.pop(k) for k in list(options) if k in pm_keys}
-    pm.setdefault("local_rate", LOCAL_RATE)
-    pps_keys = set(PPSParams._fields) - {"generations"}
-    pps = {k: options.pop(k) for k in list(options) if k in pps_keys}
-    return pm, pps
+#: PPS settings of Table 3 (``T_c = 0.6 T_max``, ``tau = 0.1``...).
+TABLE3_PPS = {"tc_ratio": 0.6, "alpha": 0.95, "delta": 0.1, "tau": 0.1, "cp": 2.0, "l": 20}
 
 
-def _require_uav(problem, name):
+def _uav_options(problem, name: str, options: dict, local_rate: float = LOCAL_RATE):
+    """Checks that ``problem`` is a UAV scenario; pops the preference-point mutation's options
+    (``local_rate`` defaulting to ``local_rate``) from ``options`` and returns them."""
     if not isinstance(problem, UAVProblem):
         raise ValueError(f"algorithm {name!r} needs a UAV scenario, not a generic Problem")
+    pm = {k: options.pop(k) for k in list(options) if k in uv.PMParams._fields}
+    pm.setdefault("local_rate", local_rate)
+    return uv.PMParams(**pm)
 
 
-@register("ansga3-pps", "ANSGA-III-PPS (Shen et al. 2021): A-NSGA-III + PPS (push on no-fly) + preference-point mutation")
-def ansga3_pps(problem, pop_size, generations, **options):
-    _require_uav(problem, "ansga3-pps")
-    pm, pps = _split_options(options)
-    return make_ga(problem, pop_size, generations, name="ansga3-pps", survival_kind="ansga3",
-                   constraint="pps", pps_params=_table3_pps(generations, **pps),
-                   push_constraints=(NOFLY,),
-                   variation=_pm_variation(problem, uv.PMParams(**pm)), **options)
+def _table3_pps(generations: int, options: dict) -> constraints.ConstraintHandler:
+    """PPS with Table 3's settings (overridden by ``options``), push on the no-fly zones."""
+    params = constraints.pps_params(generations, options, **TABLE3_PPS)
+    return constraints.pps(params, push_constraints=(NOFLY,))
 
 
-def _pm_domination(name: str, survival_kind: str):
-    """The preference-point mutation on a survival with plain constraint domination (no
-    PPS, so always the pull-stage form of the mutation)."""
+def ansga3_pps(problem, pop_size, generations, **options) -> Algorithm:
+    """ANSGA-III-PPS (Shen et al. 2021): A-NSGA-III + PPS (push on no-fly) + preference-point mutation"""
+    pm = _uav_options(problem, "ansga3-pps", options)
+    return ga.make_ga(problem, pop_size, name="ansga3-pps", survival=ga.ANSGA3,
+                      constraints=_table3_pps(generations, options),
+                      variation=_pm_variation(pm), **options)
 
-    def factory(problem, pop_size, generations, **options):
-        _require_uav(problem, name)
-        pm, _ = _split_options(options)
-        variation = _pm_variation(problem, uv.PMParams(**pm), always_pull=True)
-        return make_ga(problem, pop_size, generations, name=name, survival_kind=survival_kind,
-                       variation=variation, **options)
 
+def ansga3_pm(problem, pop_size, generations, **options) -> Algorithm:
+    """ANSGA-III-PM: A-NSGA-III, constraint domination, preference-point mutation"""
+    pm = _uav_options(problem, "ansga3-pm", options)
+    return ga.make_ga(problem, pop_size, name="ansga3-pm", survival=ga.ANSGA3,
+                      variation=_pm_variation(pm, always_pull=True), **options)
+
+
+def nsga2_pm(problem, pop_size, generations, **options) -> Algorithm:
+    """NSGA-II-PM: NSGA-II, constraint domination, preference-point mutation"""
+    pm = _uav_options(problem, "nsga2-pm", options)
+    return ga.make_ga(problem, pop_size, name="nsga2-pm", survival=ga.NSGA2,
+                      variation=_pm_variation(pm, always_pull=True), **options)
+
+
+def ms_pm(problem, pop_size, generations, **options) -> Algorithm:
+    """MS-PM: CMOEA-MS two-stage handling with the preference-point mutation"""
+    pm = _uav_options(problem, "ms-pm", options)
+    variation = _pm_variation(pm, always_pull=True)
+    return make_cmoea_ms(problem, pop_size, generations, variation=variation, name="ms-pm",
+                         **options)
+
+
+def _ablation(name: str, knee_base: bool, description: str):
+    """Table 7's ablations: ANSGA-III-PPS with DE in place of the preference-point mutation."""
+
+    def factory(problem, pop_size, generations, F=0.5, **options) -> Algorithm:
+        rate = _uav_options(problem, name, options, TABLE3_LOCAL_RATE).local_rate
+        return ga.make_ga(problem, pop_size, name=name, survival=ga.ANSGA3,
+                          constraints=_table3_pps(generations, options),
+                          variation=_de_variation(problem, F, rate, knee_base), **options)
+
+    factory.__doc__ = description
     return factory
 
 
-ansga3_pm = register(
-    "ansga3-pm", "ANSGA-III-PM: A-NSGA-III, constraint domination, preference-point mutation"
-)(_pm_domination("ansga3-pm", "ansga3"))
-nsga2_pm = register(
-    "nsga2-pm", "NSGA-II-PM: NSGA-II, constraint domination, preference-point mutation"
-)(_pm_domination("nsga2-pm", "nsga2"))
-
-
-@register("ms-pm", "MS-PM: CMOEA-MS two-stage handling with the preference-point mutation")
-def ms_pm(problem, pop_size, generations, **options):
-    _require_uav(problem, "ms-pm")
-    from uavjax.engine.cmoea_ms import make_cmoea_ms
-
-    pm, _ = _split_options(options)
-    alg = make_cmoea_ms(problem, pop_size, generations,
-                        variation=_pm_variation(problem, uv.PMParams(**pm), always_pull=True),
-                        **options)
-    return alg._replace(name="ms-pm")
-
-
-@register("ansga3-pps-de", "Ablation ANSGA-III-PPS-DE: DE/rand/1 in place of the preference-point mutation")
-def ansga3_pps_de(problem, pop_size, generations, F=0.5, local_rate=0.5, **options):
-    _require_uav(problem, "ansga3-pps-de")
-    _, pps = _split_options(options)
-    return make_ga(problem, pop_size, generations, name="ansga3-pps-de", survival_kind="ansga3",
-                   constraint="pps", pps_params=_table3_pps(generations, **pps),
-                   push_constraints=(NOFLY,),
-                   variation=_de_variation(problem, F, local_rate, knee_base=False), **options)
-
-
-@register("ansga3-pps-knee", "Ablation ANSGA-III-PPS-KNEE: DE/best/1 with the knee point as best")
-def ansga3_pps_knee(problem, pop_size, generations, F=0.5, local_rate=0.5, **options):
-    _require_uav(problem, "ansga3-pps-knee")
-    _, pps = _split_options(options)
-    return make_ga(problem, pop_size, generations, name="ansga3-pps-knee", survival_kind="ansga3",
-                   constraint="pps", pps_params=_table3_pps(generations, **pps),
-                   push_constraints=(NOFLY,),
-                   variation=_de_variation(problem, F, local_rate, knee_base=True), **options)
-
+ALGORITHMS = {
+    "ansga3-pps": ansga3_pps,
+    "ansga3-pm": ansga3_pm,
+    "nsga2-pm": nsga2_pm,
+    "ms-pm": ms_pm,
+    "ansga3-pps-de": _ablation(
+        "ansga3-pps-de", False,
+        "Ablation ANSGA-III-PPS-DE: DE/rand/1 in place of the preference-point mutation"),
+    "ansga3-pps-knee": _ablation(
+        "ansga3-pps-knee", True,
+        "Ablation ANSGA-III-PPS-KNEE: DE/best/1 with the knee point as best"),
+}
 
 #: The paper's algorithms, in the order of its tables.
 PAPER_ALGORITHMS = ("ansga3-pps", "pps", "ansga3-pm", "nsga2-pm", "ms-pm")

@@ -126,29 +126,24 @@ class PMParams(NamedTuple):
 DEFAULT_PARAMS = PMParams()  # Table 3 (F = 0.5, P_l = 0.5) and the readings above
 
 
-def q_masks(aux: dict, scenario: Scenario | None = None) -> tuple[jax.Array, jax.Array]:
+def q_masks(aux: dict) -> tuple[jax.Array, jax.Array]:
     """The membership arrays ``q3`` and ``q5`` of Algorithm 3 as boolean masks ``(N, N_w)``.
 
     ``q3[i, j]``: individual ``i`` satisfies the terrain constraint at waypoint ``j``, i.e. the
-    segment ending at waypoint ``j`` has a zero terrain term (``aux["seg_terrain"][i, j - 1]
-    <= 0``); ``q5`` likewise for the no-fly term ``aux["seg_nofly"]``. Column 0, the fixed
+    segment ending at waypoint ``j`` has a zero terrain term (``aux["segment_terrain"][i, j - 1]
+    <= 0``); ``q5`` likewise for the no-fly term ``aux["segment_nofly"]``. Column 0, the fixed
     start, is True (never mutated). In the paper's notation ``q3(j) = {i : q3[i, j]}``.
 
     Args:
-      aux: the UAV problem's ``Population.aux``, ``{"seg_terrain": (N, N_w - 1),
-        "seg_nofly": (N, N_w - 1)}`` (the keys ``segment_terrain`` / ``segment_nofly`` of
-        :func:`uavjax.problem.problem` are accepted too).
-      scenario: unused (the masks need only the segment terms); accepted for symmetry.
+      aux: the UAV problem's ``Population.aux``, ``{"segment_terrain": (N, N_w - 1),
+        "segment_nofly": (N, N_w - 1)}``.
     """
-    del scenario
 
     def mask(seg):
         ok = jnp.asarray(seg) <= 0.0
         return jnp.concatenate([jnp.ones_like(ok[:, :1]), ok], axis=1)
 
-    terrain = aux["seg_terrain"] if "seg_terrain" in aux else aux["segment_terrain"]
-    nofly = aux["seg_nofly"] if "seg_nofly" in aux else aux["segment_nofly"]
-    return mask(terrain), mask(nofly)
+    return mask(aux["segment_terrain"]), mask(aux["segment_nofly"])
 
 
 def n_mutations(n_waypoints: int, local_rate: float) -> int:
@@ -433,7 +428,8 @@ def uav_offspring(
 
     Args:
       key: PRNG key.
-      parents: the current population; ``aux`` must hold ``seg_terrain`` and ``seg_nofly``.
+      parents: the current population; ``aux`` must hold ``segment_terrain`` and
+        ``segment_nofly``.
       push: bool scalar, True in the push stage.
       scenario: the scenario.
       params: :class:`PMParams`.
@@ -450,7 +446,7 @@ def uav_offspring(
     else:
         ia, ib = mating
     paths = to_path(parents.x, scenario)
-    q3, q5 = q_masks(parents.aux, scenario)
+    q3, q5 = q_masks(parents.aux)
     feats = jnp.concatenate(
         [paths, q3[..., None].astype(paths.dtype), q5[..., None].astype(paths.dtype)], axis=-1
     )

@@ -1,43 +1,60 @@
-"""The generic algorithms, registered by name; each runs on any :class:`~uavjax.engine.core.Problem`."""
+"""The generic algorithms; each runs on any :class:`~uavjax.engine.core.Problem`.
+
+A factory has the signature ``factory(problem, pop_size, generations, **options) ->
+Algorithm``; the first line of its docstring is its description. :data:`ALGORITHMS` maps
+the names to the factories (the registry, :mod:`uavjax.engine.registry`, adds the UAV ones).
+"""
 
 from __future__ import annotations
 
-from uavjax.engine.constraints import PPSParams
-from uavjax.engine.ga import make_ga
-from uavjax.engine.registry import register
+from collections.abc import Callable
+
+from uavjax.engine import constraints, ga
+from uavjax.engine.cmoea_ms import make_cmoea_ms
+from uavjax.engine.core import Algorithm
+from uavjax.engine.moead import PLATEMO_PPS, make_pps
 
 
-@register("nsga2", "NSGA-II (Deb et al. 2002): constraint domination, crowding distance, SBX + PM")
 def nsga2(problem, pop_size, generations, **options):
-    return make_ga(problem, pop_size, generations, name="nsga2", survival_kind="nsga2", **options)
+    """NSGA-II (Deb et al. 2002): constraint domination, crowding distance, SBX + PM"""
+    variation = ga.ga_variation(problem, "rank_crowding")
+    return ga.make_ga(problem, pop_size, name="nsga2", survival=ga.NSGA2, variation=variation,
+                      **options)
 
 
-@register("nsga3", "NSGA-III (Deb & Jain 2014): constraint domination, reference-point niching, SBX + PM")
 def nsga3(problem, pop_size, generations, **options):
-    return make_ga(problem, pop_size, generations, name="nsga3", survival_kind="nsga3", **options)
+    """NSGA-III (Deb & Jain 2014): constraint domination, reference-point niching, SBX + PM"""
+    return ga.make_ga(problem, pop_size, name="nsga3", survival=ga.NSGA3, **options)
 
 
-@register("ansga3", "A-NSGA-III (Jain & Deb 2014): NSGA-III with adaptive reference points")
 def ansga3(problem, pop_size, generations, **options):
-    return make_ga(problem, pop_size, generations, name="ansga3", survival_kind="ansga3", **options)
+    """A-NSGA-III (Jain & Deb 2014): NSGA-III with adaptive reference points"""
+    return ga.make_ga(problem, pop_size, name="ansga3", survival=ga.ANSGA3, **options)
 
 
-@register("ansga3-pps-generic", "A-NSGA-III with push-pull search (unconstrained push), SBX + PM")
 def ansga3_pps(problem, pop_size, generations, **options):
-    options.setdefault("pps_params", PPSParams(generations=generations))
-    return make_ga(problem, pop_size, generations, name="ansga3-pps-generic",
-                   survival_kind="ansga3", constraint="pps", **options)
+    """A-NSGA-III with push-pull search (unconstrained push), SBX + PM"""
+    handler = constraints.pps(constraints.pps_params(generations, options))
+    return ga.make_ga(problem, pop_size, name="ansga3-pps-generic", survival=ga.ANSGA3,
+                      constraints=handler, **options)
 
 
-@register("pps", "PPS (Fan et al. 2019): push-pull search on MOEA/D, DE/rand/1 + PM (PlatEMO PPS.m)")
 def pps(problem, pop_size, generations, **options):
-    from uavjax.engine.moead import make_pps
+    """PPS (Fan et al. 2019): push-pull search on MOEA/D, DE/rand/1 + PM (PlatEMO PPS.m)"""
+    handler = constraints.pps(constraints.pps_params(generations, options, **PLATEMO_PPS))
+    return make_pps(problem, pop_size, generations, constraints=handler, **options)
 
-    return make_pps(problem, pop_size, generations, **options)
 
-
-@register("cmoea-ms", "CMOEA-MS (Tian et al. 2021): two-stage constraint handling, SBX + PM")
 def cmoea_ms(problem, pop_size, generations, **options):
-    from uavjax.engine.cmoea_ms import make_cmoea_ms
-
+    """CMOEA-MS (Tian et al. 2021): two-stage constraint handling, SBX + PM"""
     return make_cmoea_ms(problem, pop_size, generations, **options)
+
+
+ALGORITHMS: dict[str, Callable[..., Algorithm]] = {
+    "nsga2": nsga2,
+    "nsga3": nsga3,
+    "ansga3": ansga3,
+    "ansga3-pps-generic": ansga3_pps,
+    "pps": pps,
+    "cmoea-ms": cmoea_ms,
+}

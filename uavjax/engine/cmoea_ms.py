@@ -51,7 +51,7 @@ import jax
 import jax.numpy as jnp
 
 from uavjax.engine import operators
-from uavjax.engine.core import Algorithm, Population, Problem, concat, take
+from uavjax.engine.core import Algorithm, Population, Problem, VariationContext, concat, take
 from uavjax.engine.order import kth_smallest
 
 
@@ -234,6 +234,27 @@ def environmental_selection(fitness: jax.Array, F: jax.Array, n_keep: int) -> ja
     return jnp.argsort(~keep, stable=True)[:n_keep].astype(jnp.int32)
 
 
+def _stage1_fitness(pop: Population) -> jax.Array:
+    """SPEA2 fitness on ``(SDE, CV')``: stage 1's objective optimisation."""
+    return spea2_fitness(jnp.stack([shift_density(pop.f), normalised_cv(pop.g)], axis=1))
+
+
+def _ga_offspring(problem: Problem, n: int, eta_c: float, eta_m: float):
+    """PlatEMO ``OperatorGA``: tournament on the fitness, SBX giving both children, PM."""
+    lower, upper = problem.lower, problem.upper
+    half = (n + 1) // 2
+
+    def ga(key, pop, fitness):
+        k_t, k_x, k_m = jax.random.split(key, 3)
+        pool = operators.tournament(k_t, 2 * half, fitness)
+        a, b = pop.x[pool[:half]], pop.x[pool[half:]]
+        c1, c2 = operators.sbx_pair(k_x, a, b, lower, upper, eta=eta_c)
+        kids = jnp.concatenate([c1, c2], axis=0)[:n]
+        return operators.polynomial_mutation(k_m, kids, lower, upper, eta=eta_m)
+
+    return ga
+
+
 def make_cmoea_ms(
     problem: Problem,
     pop_size: int,
@@ -255,42 +276,31 @@ def make_cmoea_ms(
       lam: ``lambda``, the feasible share of the pool above which stage 2 applies.
       eta_c, eta_m: SBX and polynomial mutation distribution indices.
       variation: optional ``variation(key, pop, ctx) -> (N, D)`` replacing tournament + GA;
-        ``ctx`` holds ``push`` (always ``False``), ``t`` (generation, 0-based count of
-        completed generations), ``fitness`` ``(N,)`` and ``stage``.
+        ``ctx`` is a :class:`~uavjax.engine.core.VariationContext` with ``push`` always
+        ``False``, ``fitness`` ``(N,)`` and ``stage`` set.
       sampler: ``sampler(key, N) -> (N, D)`` initial decisions; default uniform in the box.
       name: name recorded in results.
     """
     n = int(pop_size)
     if n < 4:
         raise ValueError(f"make_cmoea_ms needs pop_size >= 4, got {pop_size}")
-    lower, upper = problem.lower, problem.upper
     sampler = problem.sample if sampler is None else sampler
-    half = (n + 1) // 2
+    ga = _ga_offspring(problem, n, eta_c, eta_m)
+    stage1_fitness = _stage1_fitness
 
-    def ga(key, pop, fitness):
-        k_t, k_x, k_m = jax.random.split(key, 3)
-        pool = operators.tournament(k_t, 2 * half, fitness)
-        a, b = pop.x[pool[:half]], pop.x[pool[half:]]
-        c1, c2 = operators.sbx_pair(k_x, a, b, lower, upper, eta=eta_c)
-        kids = jnp.concatenate([c1, c2], axis=0)[:n]
-        return operators.polynomial_mutation(k_m, kids, lower, upper, eta=eta_m)
-
-    def stage1_fitness(pop):
-        return spea2_fitness(jnp.stack([shift_density(pop.f), normalised_cv(pop.g)], axis=1))
-
-    def init(key):
-        pop = problem.evaluate(problem.clip(sampler(key, n)))
+    def init(key, data=None):
+        pop = problem.evaluate(problem.clip(sampler(key, n)), data)
         return CMOEAMSState(pop=pop, fitness=stage1_fitness(pop), t=jnp.int32(0),
                             stage=jnp.int32(1))
 
-    def step(state: CMOEAMSState, key):
+    def step(state: CMOEAMSState, key, data=None):
         if variation is None:
             x = ga(key, state.pop, state.fitness)
         else:
-            ctx = {"push": jnp.bool_(False), "t": state.t, "fitness": state.fitness,
-                   "stage": state.stage}
+            ctx = VariationContext(t=state.t, push=jnp.bool_(False), data=data,
+                                   fitness=state.fitness, stage=state.stage)
             x = problem.clip(variation(key, state.pop, ctx))
-        q = concat(state.pop, problem.evaluate(x))
+        q = concat(state.pop, problem.evaluate(x, data))
         t = state.t + 1
         cvn = normalised_cv(q.g)
         stage2 = (jnp.mean((cvn <= 0.0).astype(jnp.float32)) > lam) & (t + 1 >= 0.1 * generations)
@@ -302,4 +312,5 @@ def make_cmoea_ms(
     def record(state: CMOEAMSState) -> dict:
         return {"stage": state.stage}
 
-    return Algorithm(name=name, init=init, step=step, population=lambda s: s.pop, record=record)
+    return Algorithm(name=name, init=init, step=step, population=lambda s: s.pop, record=record,
+                     data=problem.data)

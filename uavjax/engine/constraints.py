@@ -1,4 +1,10 @@
-"""Constraint handling: plain constraint domination and the push-pull search (PPS) state.
+"""Constraint handlers: plain constraint domination and the push-pull search (PPS).
+
+A handler is a :class:`ConstraintHandler`, a NamedTuple of pure functions over its own state
+pytree, which an algorithm composes without knowing its kind: ``update`` at the start of each
+generation, ``judge`` to say who counts as infeasible, ``stage`` for the variation and the
+replacement rules. :data:`DOMINATION` is Deb's constraint domination; :func:`pps` builds the
+push-pull search below.
 
 PPS (Fan et al., "Push and pull search for solving constrained multi-objective optimization
 problems", Swarm Evol. Comput. 44, 2019; Algorithm 2 and Formulas 13-15 of Shen et al.,
@@ -42,10 +48,13 @@ paper's text leaves them open or prints them garbled):
 
 from __future__ import annotations
 
-from typing import NamedTuple
+from collections.abc import Callable
+from typing import Any, NamedTuple
 
 import jax
 import jax.numpy as jnp
+
+from uavjax.engine.core import Population
 
 
 class PPSParams(NamedTuple):
@@ -203,6 +212,70 @@ def pps_feasibility(
     return infeasible, cv
 
 
-def constraint_domination(cv: jax.Array) -> tuple[jax.Array, jax.Array]:
-    """Deb's constraint domination: infeasible iff ``CV > 0``; ordered by ``CV``."""
-    return cv > 0.0, cv
+class ConstraintHandler(NamedTuple):
+    """A constraint handler as pure functions over its state (a pytree).
+
+    Attributes:
+      init: ``init(n_obj) -> state``, the state before the first generation.
+      update: ``update(state, pop, ideal=None) -> state``, called once per generation, at its
+        start, on the current population; ``ideal`` optionally replaces ``min f`` as the
+        recorded ideal point (MOEA/D records its running ideal).
+      judge: ``judge(state, pop) -> (infeasible (N,) bool, order_cv (N,))``: who counts as
+        infeasible, and the violation that orders them behind the feasible.
+      stage: ``stage(state) -> (push, epsilon)``: bool scalar, ``True`` while the search
+        ignores (some) constraints; the violation tolerated in the other stage.
+      record: ``record(state) -> dict`` of scalars logged each generation.
+    """
+
+    init: Callable[[int], Any]
+    update: Callable[..., Any]
+    judge: Callable[[Any, Population], tuple[jax.Array, jax.Array]]
+    stage: Callable[[Any], tuple[jax.Array, jax.Array]]
+    record: Callable[[Any], dict]
+
+
+def _domination_judge(state, pop: Population):
+    return pop.cv > 0.0, pop.cv
+
+
+#: Deb's constraint domination: infeasible iff ``CV > 0``, ordered by ``CV``; no state.
+DOMINATION = ConstraintHandler(
+    init=lambda n_obj: (),
+    update=lambda state, pop, ideal=None: state,
+    judge=_domination_judge,
+    stage=lambda state: (jnp.bool_(False), jnp.float32(0.0)),
+    record=lambda state: {},
+)
+
+
+def pps(params: PPSParams, push_constraints: tuple[int, ...] = ()) -> ConstraintHandler:
+    """The push-pull search as a handler: :func:`pps_update` and :func:`pps_feasibility`.
+
+    Args:
+      params: PPS settings (``params.generations`` is ``T_max``).
+      push_constraints: indices of the constraints that decide feasibility in the push stage
+        (Shen et al.: the no-fly-zone constraint; ``()`` = the unconstrained push of Fan et al.).
+    """
+    push_constraints = tuple(int(c) for c in push_constraints)
+
+    def update(state: PPSState, pop: Population, ideal=None) -> PPSState:
+        return pps_update(state, pop.f, pop.cv, params, ideal=ideal)
+
+    def judge(state: PPSState, pop: Population):
+        return pps_feasibility(state, pop.cv, pop.g, push_constraints)
+
+    return ConstraintHandler(
+        init=lambda n_obj: pps_init(n_obj, params),
+        update=update,
+        judge=judge,
+        stage=lambda state: (state.push, state.epsilon),
+        record=lambda state: {"epsilon": state.epsilon, "push": state.push},
+    )
+
+
+def pps_params(generations: int, options: dict, **defaults) -> PPSParams:
+    """:class:`PPSParams` for ``generations`` from ``defaults`` overridden by the PPS keys of
+    ``options`` (``tc_ratio``, ``delta``...), which are removed from ``options``."""
+    keys = set(PPSParams._fields) - {"generations"}
+    chosen = {**defaults, **{k: options.pop(k) for k in list(options) if k in keys}}
+    return PPSParams(generations=int(generations), **chosen)

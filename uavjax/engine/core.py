@@ -4,14 +4,15 @@ Conventions follow pymoo: minimise every objective; inequality constraints ``g <
 satisfied; the constraint violation is ``CV = sum(max(g, 0))``.
 
 An algorithm is a pair of pure functions over a state pytree (the optax / evosax pattern):
-``init(key) -> state`` and ``step(state, key) -> state``, plus ``population(state)`` to read the
-current population and ``record(state)`` for a fixed-shape dict logged each generation. The
-runner (:mod:`uavjax.engine.runner`) scans ``step`` over generations and vmaps over runs.
+``init(key, data) -> state`` and ``step(state, key, data) -> state``, plus ``population(state)``
+to read the current population and ``record(state)`` for a fixed-shape dict logged each
+generation. ``data`` is the problem's data (a scenario, say), passed to every call as evosax
+passes ``params``: a compiled step runs on any data of the same structure. The runner
+(:mod:`uavjax.engine.runner`) scans ``step`` over generations and vmaps over runs.
 """
 
 from __future__ import annotations
 
-import contextlib
 from collections.abc import Callable
 from typing import Any, NamedTuple
 
@@ -64,9 +65,10 @@ class Problem:
         as ``evaluate(x, data)``.
       lower, upper: box bounds ``(D,)``.
       name: optional label.
-      data: optional pytree of arrays the evaluation reads (e.g. a scenario). The runner
-        passes it to the compiled loop as an argument rather than baking it in as
-        constants, so problems that differ only in such data share one compiled program.
+      data: optional pytree of arrays the evaluation reads (e.g. a scenario): the default
+        data of the algorithms built on this problem. Algorithms take it as an argument
+        (``step(state, key, data)``), never as a constant, so problems that differ only in
+        such data share one compiled program.
     """
 
     def __init__(
@@ -97,8 +99,7 @@ class Problem:
         self.lower = lower
         self.upper = upper
         self.name = name or getattr(evaluate, "__name__", "problem")
-        self._data = data
-        self._bound = None
+        self.data = data
         # Set by problems whose code is fixed by a hashable key (their data being an
         # argument), so that the runner may reuse compiled sweeps; None = never reused.
         self.cache_key = None
@@ -126,29 +127,18 @@ class Problem:
         return (f"Problem({self.name!r}, n_var={self.n_var}, n_obj={self.n_obj}, "
                 f"n_constr={self.n_constr})")
 
-    @property
-    def data(self) -> Any:
-        """The problem's data: inside :meth:`bind` the bound (traced) value, else the stored."""
-        return self._data if self._bound is None else self._bound
+    def evaluate(self, x: jax.Array, data: Any = None) -> Population:
+        """Evaluate a batch ``x (N, D)`` into a :class:`Population`.
 
-    @contextlib.contextmanager
-    def bind(self, data: Any):
-        """Within the block, :attr:`data` (and so :meth:`evaluate`) reads ``data``.
-
-        The runner binds the traced argument while it traces the compiled loop.
+        ``data`` is the problem's data (required when the problem has data, ignored when it
+        has none); inside an algorithm it is the ``data`` argument of ``init`` / ``step``.
         """
-        previous, self._bound = self._bound, data
-        try:
-            yield self
-        finally:
-            self._bound = previous
-
-    def evaluate(self, x: jax.Array) -> Population:
-        """Evaluate a batch ``x (N, D)`` into a :class:`Population`."""
-        if self._data is None:
+        if self.data is None:
             out = jax.vmap(self._evaluate)(x)
+        elif data is None:
+            raise ValueError(f"problem {self.name!r} has data: evaluate(x, data) needs it")
         else:
-            out = jax.vmap(self._evaluate, in_axes=(0, None))(x, self.data)
+            out = jax.vmap(self._evaluate, in_axes=(0, None))(x, data)
         f = jnp.asarray(out[0], jnp.float32)
         g = jnp.asarray(out[1], jnp.float32)
         aux = out[2] if self.has_aux else None
@@ -169,15 +159,40 @@ class Algorithm(NamedTuple):
 
     Attributes:
       name: registry name.
-      init: ``init(key) -> state`` (evaluates the initial population).
-      step: ``step(state, key) -> state``, one generation.
+      init: ``init(key, data) -> state`` (evaluates the initial population).
+      step: ``step(state, key, data) -> state``, one generation.
       population: ``population(state) -> Population``, the current population.
       record: ``record(state) -> dict`` of fixed-shape arrays logged every generation
         (e.g. ``epsilon``, ``push``); ``{}`` if nothing beyond the runner's generic record.
+      data: the data of the problem the algorithm was built on (``None`` if it has none),
+        what the runner passes as ``data`` unless told otherwise.
     """
 
     name: str
-    init: Callable[[jax.Array], Any]
-    step: Callable[[Any, jax.Array], Any]
+    init: Callable[[jax.Array, Any], Any]
+    step: Callable[[Any, jax.Array, Any], Any]
     population: Callable[[Any], Population]
     record: Callable[[Any], dict]
+    data: Any = None
+
+
+class VariationContext(NamedTuple):
+    """What a variation operator ``variation(key, pop, ctx) -> (N, D)`` may read besides the
+    parents.
+
+    Attributes:
+      t: generations completed before this one (0 in the first generation), in every
+        algorithm.
+      push: bool scalar, ``True`` in a PPS push stage (always ``False`` without PPS).
+      data: the problem's data (the ``data`` argument of ``step``).
+      parents: MOEA/D only: ``(N, 2)`` the mating partners of each subproblem; else ``None``.
+      fitness: CMOEA-MS only: ``(N,)`` the parents' SPEA2 fitness; else ``None``.
+      stage: CMOEA-MS only: the stage (1 or 2) of the last selection; else ``None``.
+    """
+
+    t: jax.Array
+    push: jax.Array
+    data: Any = None
+    parents: Any = None
+    fitness: Any = None
+    stage: Any = None

@@ -1,6 +1,9 @@
 """The generational template shared by NSGA-II, NSGA-III, A-NSGA-III and their PPS variants.
 
-One generation (Algorithm 1 of Shen et al. 2021, lines 10-23, with the pieces as arguments):
+The template composes three parts passed in, without knowing their kinds (as optax chains
+``GradientTransformation``s and pymoo takes ``survival=``): a constraint handler
+(:class:`~uavjax.engine.constraints.ConstraintHandler`), a variation operator and a
+:class:`Survival`. One generation (Algorithm 1 of Shen et al. 2021, lines 10-23):
 
 1. the constraint handler updates its state from the current population (for PPS:
    Algorithm 2, the push/pull switch and the epsilon schedule of Formulas 13-15);
@@ -14,11 +17,12 @@ One generation (Algorithm 1 of Shen et al. 2021, lines 10-23, with the pieces as
    adaptive reference points, Jain & Deb 2014).
 
 Algorithms differ only in which pieces they compose (see :mod:`uavjax.engine.algorithms` and
-:mod:`uavjax.algorithms`).
+:mod:`uavjax.algorithms.uav`).
 """
 
 from __future__ import annotations
 
+import functools
 from collections.abc import Callable
 from typing import Any, NamedTuple
 
@@ -26,17 +30,84 @@ import jax
 import jax.numpy as jnp
 
 from uavjax.engine import operators, refpoints, sorting, survival
-from uavjax.engine.constraints import PPSParams, pps_feasibility, pps_init, pps_update
-from uavjax.engine.core import Algorithm, Population, Problem, concat, take
+from uavjax.engine.constraints import DOMINATION, ConstraintHandler
+from uavjax.engine.core import Algorithm, Population, Problem, VariationContext, concat, take
 
-Variation = Callable[[jax.Array, Population, dict], jax.Array]
+Variation = Callable[[jax.Array, Population, VariationContext], jax.Array]
+
+
+class Survival(NamedTuple):
+    """An environmental selection as pure functions over its own state (a pytree).
+
+    Attributes:
+      init: ``init(pop_size, n_obj) -> state`` (reference points, or ``()``).
+      select: ``select(key, pool, infeasible, order_cv, ideal, state, n) -> (idx, state)``:
+        the ``n`` survivors of the pooled parents and offspring (int32 indices, ascending)
+        and the next state. ``ideal`` is the best objective value seen among members counted
+        feasible, ``inf`` where none was.
+      record: ``record(state) -> dict`` of scalars logged each generation.
+    """
+
+    init: Callable[[int, int], Any]
+    select: Callable[..., tuple[jax.Array, Any]]
+    record: Callable[[Any], dict]
+
+
+@functools.cache
+def _reference_layout(pop_size: int, n_obj: int):
+    """Das-Dennis points for ``N`` members, their gap and count (fixed by ``N`` and ``M``)."""
+    points, gap = refpoints.das_dennis(pop_size, n_obj)
+    return points, gap, int(points.shape[0])
+
+
+def _or_min(ideal: jax.Array, f: jax.Array) -> jax.Array:
+    # Until some member counts as feasible, the ideal point is that of the members at hand.
+    return jnp.where(jnp.isfinite(ideal), ideal, jnp.min(f, axis=0))
+
+
+def _nsga2_select(key, pool, infeasible, order_cv, ideal, state, n):
+    return survival.nsga2_select(key, pool.f, order_cv, infeasible, n), state
+
+
+def _nsga3_select(key, pool, infeasible, order_cv, ideal, refs, n):
+    idx = survival.nsga3_select(key, pool.f, order_cv, infeasible, n, refs, _or_min(ideal, pool.f))
+    return idx, refs
+
+
+def _ansga3_select(key, pool, infeasible, order_cv, ideal, refs, n):
+    """NSGA-III survival, then the reference points adapted to the survivors (Jain & Deb)."""
+    idx, refs = _nsga3_select(key, pool, infeasible, order_cv, ideal, refs, n)
+    f = pool.f[idx]
+    _, gap, n_original = _reference_layout(n, f.shape[1])
+    fn = refpoints.normalise(f, jnp.ones((n,), bool), _or_min(ideal, f))
+    return idx, refpoints.adapt(refs, fn, gap, n_original)
+
+
+def _refs_init(pop_size: int, n_obj: int, extra: int):
+    points, _, n_original = _reference_layout(pop_size, n_obj)
+    return refpoints.init_refpoints(points, n_original + extra * pop_size)
+
+
+#: NSGA-II (Deb et al. 2002): ranks, then crowding distance.
+NSGA2 = Survival(init=lambda pop_size, n_obj: (), select=_nsga2_select, record=lambda s: {})
+
+#: NSGA-III (Deb & Jain 2014): reference-point niching on Das-Dennis points.
+NSGA3 = Survival(init=lambda pop_size, n_obj: _refs_init(pop_size, n_obj, 0),
+                 select=_nsga3_select, record=lambda s: {})
+
+#: A-NSGA-III (Jain & Deb 2014): NSGA-III with adaptive reference points. After each
+#: adaptation at most ``N`` added points survive (unassociated ones are removed); the slack of
+#: ``2N`` slots holds the candidates of the expansion rounds before removal.
+ANSGA3 = Survival(init=lambda pop_size, n_obj: _refs_init(pop_size, n_obj, 2),
+                  select=_ansga3_select,
+                  record=lambda refs: {"n_refs": jnp.sum(refs.valid.astype(jnp.int32))})
 
 
 class GAState(NamedTuple):
     pop: Population
-    t: jax.Array
-    handler: Any  # PPSState, or an empty tuple for plain constraint domination
-    refs: Any  # RefPoints for NSGA-III / A-NSGA-III, () for NSGA-II
+    t: jax.Array  # generations completed
+    handler: Any  # the constraint handler's state
+    selection: Any  # the survival's state
     ideal: jax.Array  # (M,) best objective values seen among members counted feasible
 
 
@@ -65,109 +136,64 @@ def ga_variation(problem: Problem, tournament_on: str = "cv", eta_c: float = 20.
     return variation
 
 
+def _update_ideal(ideal, pop, infeasible):
+    f = jnp.where(infeasible[:, None], jnp.inf, pop.f)
+    return jnp.minimum(ideal, jnp.min(f, axis=0))
+
+
 def make_ga(
     problem: Problem,
     pop_size: int,
-    generations: int,
     *,
     name: str,
-    survival_kind: str = "nsga3",
-    constraint: str = "cv",
-    pps_params: PPSParams | None = None,
-    push_constraints: tuple[int, ...] = (),
+    survival: Survival,
+    constraints: ConstraintHandler = DOMINATION,
     variation: Variation | None = None,
     sampler: Callable[[jax.Array, int], jax.Array] | None = None,
-    ref_capacity: int | None = None,
 ) -> Algorithm:
-    """Compose a generational algorithm.
+    """Compose a generational algorithm from its parts.
 
     Args:
       problem: the problem.
       pop_size: ``N``.
-      generations: ``T_max`` (the PPS schedule needs it).
       name: registry name recorded in results.
-      survival_kind: ``"nsga2"``, ``"nsga3"`` or ``"ansga3"``.
-      constraint: ``"cv"`` (constraint domination) or ``"pps"`` (push-pull search).
-      pps_params: PPS settings (defaults: Table 3 of Shen et al.).
-      push_constraints: indices of the constraints that decide feasibility in the push stage
-        (Shen et al.: the no-fly-zone constraint; ``()`` = the original unconstrained push).
-      variation: ``variation(key, pop, ctx) -> offspring decisions (N, D)``; ``ctx`` holds
-        ``push`` (bool) and ``t`` (generation). Default: tournament + SBX + PM.
+      survival: the environmental selection, e.g. :data:`NSGA2`, :data:`NSGA3`,
+        :data:`ANSGA3`.
+      constraints: the constraint handler, e.g.
+        :data:`~uavjax.engine.constraints.DOMINATION` or
+        :func:`~uavjax.engine.constraints.pps`.
+      variation: ``variation(key, pop, ctx) -> offspring decisions (N, D)``, ``ctx`` a
+        :class:`~uavjax.engine.core.VariationContext`. Default: tournament on CV + SBX + PM.
       sampler: ``sampler(key, N) -> (N, D)`` initial decisions; default uniform in the box.
-      ref_capacity: size of the adaptive reference-point buffer.
     """
-    if survival_kind not in ("nsga2", "nsga3", "ansga3"):
-        raise ValueError(f"survival_kind must be nsga2, nsga3 or ansga3, got {survival_kind!r}")
-    if constraint not in ("cv", "pps"):
-        raise ValueError(f"constraint must be 'cv' or 'pps', got {constraint!r}")
     n, m = int(pop_size), problem.n_obj
-    if variation is None:
-        variation = ga_variation(problem, "rank_crowding" if survival_kind == "nsga2" else "cv")
-    if sampler is None:
-        sampler = problem.sample
-    params = pps_params if pps_params is not None else PPSParams(generations=generations)
-    if constraint == "pps" and params.generations != generations:
-        params = params._replace(generations=generations)
+    variation = ga_variation(problem) if variation is None else variation
+    sampler = problem.sample if sampler is None else sampler
+    selection0 = survival.init(n, m)
 
-    if survival_kind != "nsga2":
-        points, gap = refpoints.das_dennis(n, m)
-        n_original = int(points.shape[0])
-        # After each adaptation at most N added points survive (unassociated ones are
-        # removed); the slack holds the candidates of the expansion rounds before removal.
-        capacity = ref_capacity or (n_original + 2 * n if survival_kind == "ansga3" else n_original)
-        refs0 = refpoints.init_refpoints(points, capacity)
-    else:
-        gap, n_original, refs0 = 0.0, 0, ()
+    def init(key, data=None):
+        pop = problem.evaluate(problem.clip(sampler(key, n)), data)
+        h = constraints.init(m)
+        infeasible, _ = constraints.judge(h, pop)
+        ideal = _update_ideal(jnp.full((m,), jnp.inf, jnp.float32), pop, infeasible)
+        return GAState(pop=pop, t=jnp.int32(0), handler=h, selection=selection0, ideal=ideal)
 
-    def judge(h, pop: Population):
-        if constraint == "pps":
-            return pps_feasibility(h, pop.cv, pop.g, push_constraints)
-        return pop.cv > 0.0, pop.cv
-
-    def update_ideal(ideal, pop, infeasible):
-        f = jnp.where(infeasible[:, None], jnp.inf, pop.f)
-        return jnp.minimum(ideal, jnp.min(f, axis=0))
-
-    def init(key):
-        pop = problem.evaluate(problem.clip(sampler(key, n)))
-        h = pps_init(m, params) if constraint == "pps" else ()
-        infeasible, _ = judge(h, pop)
-        ideal = update_ideal(jnp.full((m,), jnp.inf, jnp.float32), pop, infeasible)
-        return GAState(pop=pop, t=jnp.int32(0), handler=h, refs=refs0, ideal=ideal)
-
-    def step(state: GAState, key):
+    def step(state: GAState, key, data=None):
         k_var, k_sel = jax.random.split(key)
-        h = state.handler
-        if constraint == "pps":
-            h = pps_update(h, state.pop.f, state.pop.cv, params)
-            push = h.push
-        else:
-            push = jnp.bool_(False)
-        x = problem.clip(variation(k_var, state.pop, {"push": push, "t": state.t}))
-        pool = concat(state.pop, problem.evaluate(x))
-        infeasible, order_cv = judge(h, pool)
-        ideal = update_ideal(state.ideal, pool, infeasible)
-        refs = state.refs
-        if survival_kind == "nsga2":
-            idx = survival.nsga2_select(k_sel, pool.f, order_cv, infeasible, n)
-        else:
-            # Until some member counts as feasible, the ideal point is that of the pool.
-            ideal_in = jnp.where(jnp.isfinite(ideal), ideal, jnp.min(pool.f, axis=0))
-            idx = survival.nsga3_select(k_sel, pool.f, order_cv, infeasible, n, refs, ideal_in)
-        pop = take(pool, idx)
-        if survival_kind == "ansga3":
-            ideal_in = jnp.where(jnp.isfinite(ideal), ideal, jnp.min(pop.f, axis=0))
-            fn = refpoints.normalise(pop.f, jnp.ones((n,), bool), ideal_in)
-            refs = refpoints.adapt(refs, fn, gap, n_original)
-        return GAState(pop=pop, t=state.t + 1, handler=h, refs=refs, ideal=ideal)
+        h = constraints.update(state.handler, state.pop)
+        push, _ = constraints.stage(h)
+        ctx = VariationContext(t=state.t, push=push, data=data)
+        x = problem.clip(variation(k_var, state.pop, ctx))
+        pool = concat(state.pop, problem.evaluate(x, data))
+        infeasible, order_cv = constraints.judge(h, pool)
+        ideal = _update_ideal(state.ideal, pool, infeasible)
+        idx, selection = survival.select(k_sel, pool, infeasible, order_cv, ideal,
+                                         state.selection, n)
+        return GAState(pop=take(pool, idx), t=state.t + 1, handler=h, selection=selection,
+                       ideal=ideal)
 
     def record(state: GAState) -> dict:
-        rec = {}
-        if constraint == "pps":
-            rec["epsilon"] = state.handler.epsilon
-            rec["push"] = state.handler.push
-        if survival_kind == "ansga3":
-            rec["n_refs"] = jnp.sum(state.refs.valid.astype(jnp.int32))
-        return rec
+        return {**constraints.record(state.handler), **survival.record(state.selection)}
 
-    return Algorithm(name=name, init=init, step=step, population=lambda s: s.pop, record=record)
+    return Algorithm(name=name, init=init, step=step, population=lambda s: s.pop, record=record,
+                     data=problem.data)

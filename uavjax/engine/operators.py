@@ -142,6 +142,13 @@ def _binomial(key: jax.Array, x: jax.Array, v: jax.Array, cr: float, jrand: bool
     return jnp.where(mask, v, x)
 
 
+def _de_trial(key, x, base, r1, r2, lower, upper, F: float, CR: float, jrand: bool):
+    """Mutant ``v = base + F (r1 - r2)``, binomial crossover with ``x``, clipped to the box."""
+    lo, hi = _bounds(lower, upper, x.shape[1])
+    v = base + F * (r1 - r2)
+    return jnp.clip(_binomial(key, x, v, CR, jrand), lo, hi)
+
+
 def de_rand_1(
     key: jax.Array,
     x: jax.Array,
@@ -160,10 +167,7 @@ def de_rand_1(
     random ``j`` when ``jrand``, so at least one variable comes from ``v``), else ``x_j``;
     clipped to the box. PlatEMO's ``OperatorDE`` is this with ``r1 = x`` and no ``jrand``.
     """
-    d = x.shape[1]
-    lo, hi = _bounds(lower, upper, d)
-    v = r1 + F * (r2 - r3)
-    return jnp.clip(_binomial(key, x, v, CR, jrand), lo, hi)
+    return _de_trial(key, x, r1, r2, r3, lower, upper, F, CR, jrand)
 
 
 def de_best_1(
@@ -180,10 +184,7 @@ def de_best_1(
 ) -> jax.Array:
     """DE/best/1: ``v = best + F (r1 - r2)``, binomial crossover with ``x`` as in
     :func:`de_rand_1`. ``best`` is ``(D,)`` (one best for all) or ``(N, D)``."""
-    d = x.shape[1]
-    lo, hi = _bounds(lower, upper, d)
-    v = jnp.broadcast_to(best, x.shape) + F * (r1 - r2)
-    return jnp.clip(_binomial(key, x, v, CR, jrand), lo, hi)
+    return _de_trial(key, x, jnp.broadcast_to(best, x.shape), r1, r2, lower, upper, F, CR, jrand)
 
 
 def single_point_crossover(

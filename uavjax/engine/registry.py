@@ -1,51 +1,39 @@
-"""Name -> algorithm factory.
+"""Name -> algorithm factory: one plain dict, built by imports.
 
-A factory has the signature ``factory(problem, pop_size, generations, **options) -> Algorithm``.
-Generic algorithms register here from :mod:`uavjax.engine.algorithms`; applications (the UAV
-planner) register their own compositions from their own modules.
+:data:`ALGORITHMS` is the generic algorithms of :mod:`uavjax.engine.algorithms` and the UAV
+compositions of :mod:`uavjax.algorithms.uav`, merged here and nowhere else, so every reader
+(:func:`names`, ``uavjax.algorithms_list()``, the CLI's ``--list``) sees the same table
+whatever was imported before. This is the one engine module that imports the application:
+it is the table of what the package ships; the other engine modules know nothing of UAVs.
+
+A factory has the signature ``factory(problem, pop_size, generations, **options) ->
+Algorithm``; the first line of its docstring is its description. To add an algorithm of your
+own, put it in the dict: ``registry.ALGORITHMS["mine"] = factory``.
 """
 
 from __future__ import annotations
 
 from collections.abc import Callable
 
+from uavjax.algorithms.uav import ALGORITHMS as _UAV
+from uavjax.engine.algorithms import ALGORITHMS as _GENERIC
 from uavjax.engine.core import Algorithm, Problem
 
-_FACTORIES: dict[str, Callable[..., Algorithm]] = {}
-_DESCRIPTIONS: dict[str, str] = {}
-
-
-def register(name: str, description: str = "") -> Callable:
-    """Decorator registering ``factory`` under ``name``."""
-
-    def deco(factory: Callable[..., Algorithm]) -> Callable[..., Algorithm]:
-        _FACTORIES[name] = factory
-        _DESCRIPTIONS[name] = description or (factory.__doc__ or "").strip().split("\n")[0]
-        return factory
-
-    return deco
+ALGORITHMS: dict[str, Callable[..., Algorithm]] = {**_GENERIC, **_UAV}
 
 
 def names() -> list[str]:
     """Registered algorithm names, sorted."""
-    _load_builtin()
-    return sorted(_FACTORIES)
+    return sorted(ALGORITHMS)
 
 
 def describe() -> dict[str, str]:
-    """Name -> one-line description."""
-    _load_builtin()
-    return {k: _DESCRIPTIONS[k] for k in sorted(_FACTORIES)}
+    """Name -> one-line description (the first line of the factory's docstring)."""
+    return {k: (ALGORITHMS[k].__doc__ or "").strip().split("\n")[0] for k in names()}
 
 
 def build(name: str, problem: Problem, pop_size: int, generations: int, **options) -> Algorithm:
     """Build the algorithm registered as ``name`` for ``problem``."""
-    _load_builtin()
-    if name not in _FACTORIES:
-        raise ValueError(f"unknown algorithm {name!r}; valid names: {', '.join(sorted(_FACTORIES))}")
-    return _FACTORIES[name](problem, pop_size, generations, **options)
-
-
-def _load_builtin() -> None:
-    # Importing registers; kept lazy so that the engine's modules import without cycles.
-    import uavjax.engine.algorithms  # noqa: F401
+    if name not in ALGORITHMS:
+        raise ValueError(f"unknown algorithm {name!r}; valid names: {', '.join(names())}")
+    return ALGORITHMS[name](problem, pop_size, generations, **options)

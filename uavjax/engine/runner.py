@@ -15,8 +15,10 @@ the unsharded sweep.
 
 from __future__ import annotations
 
+import contextlib
 import dataclasses
 import hashlib
+import itertools
 import json
 import os
 import tempfile
@@ -149,7 +151,7 @@ _EXECUTABLES: dict = {}
 _MAX_EXECUTABLES = 16
 
 
-def _executable_key(problem, settings, chunk, hv_ref, progress, runs, padded):
+def _executable_key(problem, settings, chunk, hv_ref, progress, runs, padded, leaves):
     """A key under which a compiled sweep can be reused, or ``None``.
 
     Only problems that declare a ``cache_key`` (their code is fixed by it, their data is an
@@ -161,12 +163,74 @@ def _executable_key(problem, settings, chunk, hv_ref, progress, runs, padded):
     # The seed enters as keys, the problem's name as nothing: neither changes the program.
     config = {k: v for k, v in settings.items() if k not in ("seed", "problem")}
     ref = None if hv_ref is None else tuple(np.asarray(hv_ref).tolist())
+    shapes = None if leaves is None else tuple((np.shape(a), str(np.result_type(a))) for a in leaves)
     return (pkey, _fingerprint(config), chunk, ref, progress is not None, runs, padded,
-            len(jax.local_devices()))
+            len(jax.local_devices()), shapes)
 
 
-def _compile(init_fn, advance_fn, init_keys, keys, data, mesh):
-    state_shape = jax.eval_shape(init_fn, init_keys, data)
+def _sweep_functions(algorithm: Algorithm, generations: int, chunk: int, hv_ref, data_def,
+                     with_progress: bool):
+    """``init(init_keys, leaves)`` and ``advance(state, t, keys, leaves, listener)``, the two
+    functions the runner compiles; ``leaves`` are the problem's data as a list of leaves."""
+
+    def data_of(leaves):
+        return None if data_def is None else jax.tree_util.tree_unflatten(data_def, leaves)
+
+    def record(state):
+        rec = jax.vmap(lambda p: _generic_record(p, hv_ref))(jax.vmap(algorithm.population)(state))
+        rec.update(jax.vmap(algorithm.record)(state))
+        return rec
+
+    def init(init_keys, leaves):
+        return jax.vmap(algorithm.init, in_axes=(0, None))(init_keys, data_of(leaves))
+
+    def advance(state, t, keys, leaves, listener):
+        data = data_of(leaves)
+
+        def body(carry, _):
+            state, t = carry
+            gen_keys = jax.vmap(lambda k: jax.random.fold_in(k, t))(keys)
+            new = jax.vmap(algorithm.step, in_axes=(0, 0, None))(state, gen_keys, data)
+            live = t < generations  # the last chunk may run past the end: keep the state there
+            state = jax.lax.cond(live, lambda: new, lambda: state)
+            if with_progress:
+                jax.lax.cond(live, lambda: jax.debug.callback(_report, listener, t, generations),
+                             lambda: None)
+            return (state, t + 1), record(state)
+
+        (state, _), hist = jax.lax.scan(body, (state, t), None, length=chunk)
+        return state, jax.tree_util.tree_map(lambda a: jnp.swapaxes(a, 0, 1), hist)
+
+    return init, advance
+
+
+#: Progress functions of the sweeps now running, by listener number. The compiled loop
+#: passes its listener number (an argument, not a constant) to :func:`_report`, so that one
+#: cached executable reports to whichever caller runs it.
+_LISTENERS: dict[int, Callable[[int, int], None]] = {}
+_NEXT_LISTENER = itertools.count(1)
+
+
+@contextlib.contextmanager
+def _listening(progress):
+    """A fresh listener number, with ``progress`` listening under it for the block."""
+    listener = next(_NEXT_LISTENER)
+    if progress is not None:
+        _LISTENERS[listener] = progress
+    try:
+        yield listener
+    finally:
+        _LISTENERS.pop(listener, None)
+
+
+def _report(listener, t, generations: int) -> None:
+    fn = _LISTENERS.get(int(listener))
+    if fn is not None:
+        fn(int(t) + 1, generations)
+
+
+def _compile(init_fn, advance_fn, init_keys, keys, leaves, mesh):
+    state_shape = jax.eval_shape(init_fn, init_keys, leaves)
     if mesh is not None:  # every leaf of the state and the history is split along the runs
         run_sharding = NamedSharding(mesh, PartitionSpec("runs"))
         state_shape = jax.tree_util.tree_map(
@@ -176,9 +240,85 @@ def _compile(init_fn, advance_fn, init_keys, keys, data, mesh):
     else:
         init_j = jax.jit(init_fn)
         advance_j = jax.jit(advance_fn)
-    init_c = init_j.lower(init_keys, data).compile()
-    advance_c = advance_j.lower(state_shape, jnp.int32(0), keys, data).compile()
+    init_c = init_j.lower(init_keys, leaves).compile()
+    advance_c = advance_j.lower(state_shape, jnp.int32(0), keys, leaves, jnp.int32(0)).compile()
     return init_c, advance_c, state_shape
+
+
+def _compiled(cache_key, compile_args: tuple, functions: Callable[[], tuple]):
+    """The compiled ``(init, advance, state_shape)``: from this process's cache when
+    ``cache_key`` is there, else compiled (and kept when ``cache_key`` is not ``None``)."""
+    cached = _EXECUTABLES.get(cache_key) if cache_key is not None else None
+    if cached is not None:
+        return cached
+    compiled = _compile(*functions(), *compile_args)
+    if cache_key is not None:
+        if len(_EXECUTABLES) >= _MAX_EXECUTABLES:
+            _EXECUTABLES.pop(next(iter(_EXECUTABLES)))
+        _EXECUTABLES[cache_key] = compiled
+    return compiled
+
+
+def _sweep_keys(keys, seed: int, runs: int, padded: int, mesh):
+    """The per-run keys, padded with copies of the last one, and the keys of ``init``."""
+    keys = run_keys(seed, runs) if keys is None else jnp.asarray(keys)
+    if keys.shape != (runs, 2):
+        raise ValueError(f"keys must have shape ({runs}, 2), got {keys.shape}")
+    if padded > runs:  # the padding runs are dropped at the end
+        keys = jnp.concatenate([keys, jnp.repeat(keys[-1:], padded - runs, axis=0)], axis=0)
+    if mesh is not None:
+        keys = jax.device_put(keys, NamedSharding(mesh, PartitionSpec("runs")))
+    return keys, jax.vmap(lambda k: jax.random.fold_in(k, 0x7FFFFFFF))(keys)
+
+
+def _start(ckpt, resume: bool, init_c, init_keys, leaves, state_shape, mesh, progress,
+           generations: int):
+    """``(t0, state, history)``: a fresh initial state, or the checkpoint's."""
+    if not resume:
+        return 0, init_c(init_keys, leaves), []
+    if ckpt is None:
+        raise ValueError("resume needs a checkpoint directory")
+    t0, state, history = ckpt.load(state_shape)
+    if mesh is not None:
+        state = jax.device_put(state, NamedSharding(mesh, PartitionSpec("runs")))
+    if progress is not None and t0 > 0:
+        progress(t0, generations)
+    return t0, state, history
+
+
+def _advance_all(advance_c, state, t: int, generations: int, chunk: int, keys, leaves,
+                 listener: int, ckpt, history: list[dict]):
+    """Chunks of ``chunk`` generations from ``t`` to the end, checkpointed after each."""
+    while t < generations:
+        state, hist = advance_c(state, jnp.int32(t), keys, leaves, jnp.int32(listener))
+        n_live = min(chunk, generations - t)
+        history.append({k: np.asarray(v)[:, :n_live] for k, v in hist.items()})
+        t += n_live
+        if ckpt is not None:
+            ckpt.save(t, state, history)
+            history = [{k: np.concatenate([h[k] for h in history], axis=1) for k in history[0]}]
+    return state, history
+
+
+def _result(algorithm: Algorithm, state, history: list[dict], runs: int, settings: dict,
+            compile_time: float, t_run: float) -> Result:
+    pop = jax.block_until_ready(jax.vmap(algorithm.population)(state))
+    jax.effects_barrier()  # every progress report of the sweep has been made
+    run_time = time.perf_counter() - t_run
+    hist = ({k: np.concatenate([h[k] for h in history], axis=1)[:runs] for k in history[0]}
+            if history else {})
+    return Result(
+        algorithm=algorithm.name,
+        decisions=np.asarray(pop.x)[:runs],
+        objectives=np.asarray(pop.f)[:runs],
+        constraints=np.asarray(pop.g)[:runs],
+        cv=np.asarray(pop.cv)[:runs],
+        history=hist,
+        settings=settings,
+        compile_time=compile_time,
+        run_time=run_time,
+        aux=None if pop.aux is None else jax.tree_util.tree_map(lambda a: np.asarray(a)[:runs], pop.aux),
+    )
 
 
 def run_algorithm(
@@ -188,6 +328,7 @@ def run_algorithm(
     seed: int = 0,
     *,
     keys: jax.Array | None = None,
+    data: Any = None,
     hv_ref: Any = None,
     progress: Callable[[int, int], None] | None = None,
     chunk: int | None = None,
@@ -205,6 +346,8 @@ def run_algorithm(
       runs: independent runs (>= 1), vmapped.
       seed: base seed; run ``i`` uses ``fold_in(PRNGKey(seed), i)`` unless ``keys`` is given.
       keys: explicit per-run keys ``(runs, 2)`` (uint32 raw keys).
+      data: the problem's data passed to ``init`` and ``step`` (default ``algorithm.data``):
+        an argument of the compiled loop, not a constant.
       hv_ref: reference point for PlatEMO's normalised HV logged every generation.
       progress: ``progress(done, total)`` called from inside the compiled loop every
         generation (through ``jax.debug.callback``).
@@ -213,137 +356,38 @@ def run_algorithm(
       resume: continue from the checkpoint in ``checkpoint_dir``.
       settings: configuration recorded in the result (and checked on resume).
       shard: shard the run axis over the devices when more than one is present.
-      problem: the problem the algorithm was built on; if it has ``data``, that data is an
-        argument of the compiled loop (not a constant), so runs on problems that differ only
-        in their data reuse one compiled program (through JAX's compilation caches).
+      problem: the problem the algorithm was built on; if it declares a ``cache_key``, the
+        compiled sweep is kept and reused by calls that differ only in data and seed.
     """
-    if generations < 1:
-        raise ValueError(f"generations must be >= 1, got {generations}")
-    if runs < 1:
-        raise ValueError(f"runs must be >= 1, got {runs}")
+    for label, value in (("generations", generations), ("runs", runs)):
+        if value < 1:
+            raise ValueError(f"{label} must be >= 1, got {value}")
     settings = dict(settings or {})
     settings.update(algorithm=algorithm.name, runs=runs, seed=seed, generations=generations)
-    if keys is None:
-        keys = run_keys(seed, runs)
-    keys = jnp.asarray(keys)
-    if keys.shape != (runs, 2):
-        raise ValueError(f"keys must have shape ({runs}, 2), got {keys.shape}")
-    if chunk is None:
-        chunk = 50 if checkpoint_dir else generations
+    chunk = (50 if checkpoint_dir else generations) if chunk is None else chunk
     chunk = max(1, min(int(chunk), generations))
-
     mesh, padded = _mesh_for(runs) if shard else (None, runs)
-    if padded > runs:  # pad with copies of the last key; dropped at the end
-        keys = jnp.concatenate([keys, jnp.repeat(keys[-1:], padded - runs, axis=0)], axis=0)
-    if mesh is not None:
-        keys = jax.device_put(keys, NamedSharding(mesh, PartitionSpec("runs")))
-    init_keys = jax.vmap(lambda k: jax.random.fold_in(k, 0x7FFFFFFF))(keys)
-
+    keys, init_keys = _sweep_keys(keys, seed, runs, padded, mesh)
     hv_ref_np = None if hv_ref is None else np.asarray(hv_ref, np.float32)
-    step_v = jax.vmap(algorithm.step)
-    pop_v = jax.vmap(algorithm.population)
-
-    def record(state):
-        pop = pop_v(state)
-        rec = jax.vmap(lambda p: _generic_record(p, hv_ref_np))(pop)
-        rec.update(jax.vmap(algorithm.record)(state))
-        return rec
-
-    # The callback reads the progress function from a holder, so that a cached executable
-    # (below) reports to the caller of the current run, not to the one that compiled it.
-    holder = {"fn": progress}
-
-    def report(t):
-        fn = holder["fn"]
-        if fn is not None:
-            fn(int(t) + 1, generations)
-
-    def body(carry, _):
-        state, t, keys = carry
-        gen_keys = jax.vmap(lambda k: jax.random.fold_in(k, t))(keys)
-        new = step_v(state, gen_keys)
-        live = t < generations  # the last chunk may run past the end: keep the state there
-        state = jax.lax.cond(live, lambda: new, lambda: state)
-        if progress is not None:
-            jax.lax.cond(live, lambda: jax.debug.callback(report, t), lambda: None)
-        return (state, t + 1, keys), record(state)
-
     # The data enters as its list of leaves: a compiled sweep then also accepts the data of
     # another problem of the same structure whose static labels (a scenario's name) differ.
-    raw = None if problem is None else problem.data
-    data, data_def = (None, None) if raw is None else jax.tree_util.tree_flatten(raw)
-
-    def bound(fn):
-        """``fn`` with the problem's data as a trailing argument, bound while tracing."""
-        if data is None:
-            return lambda *args: fn(*args[:-1])
-
-        def wrapped(*args):
-            with problem.bind(jax.tree_util.tree_unflatten(data_def, args[-1])):
-                return fn(*args[:-1])
-
-        return wrapped
-
-    def advance(state, t, keys):
-        (state, t, _), hist = jax.lax.scan(body, (state, t, keys), None, length=chunk)
-        return state, jax.tree_util.tree_map(lambda a: jnp.swapaxes(a, 0, 1), hist)
-
-    init_fn = bound(jax.vmap(algorithm.init))
-    advance_fn = bound(advance)
-
-    # The chunk length is left out: results do not depend on it.
-    fp = _fingerprint(settings)
-    ckpt = _Checkpoint(checkpoint_dir, fp) if checkpoint_dir else None
+    raw = algorithm.data if data is None else data
+    leaves, data_def = (None, None) if raw is None else jax.tree_util.tree_flatten(raw)
+    # The chunk length is left out of the fingerprint: results do not depend on it.
+    ckpt = _Checkpoint(checkpoint_dir, _fingerprint(settings)) if checkpoint_dir else None
 
     t_compile = time.perf_counter()
-    cache_key = _executable_key(problem, settings, chunk, hv_ref_np, progress, runs, padded)
-    cached = _EXECUTABLES.get(cache_key) if cache_key is not None else None
-    if cached is not None:
-        init_c, advance_c, state_shape, holder = cached
-        holder["fn"] = progress
-    else:
-        init_c, advance_c, state_shape = _compile(init_fn, advance_fn, init_keys, keys, data, mesh)
-        if cache_key is not None:
-            if len(_EXECUTABLES) >= _MAX_EXECUTABLES:
-                _EXECUTABLES.pop(next(iter(_EXECUTABLES)))
-            _EXECUTABLES[cache_key] = (init_c, advance_c, state_shape, holder)
+    init_c, advance_c, state_shape = _compiled(
+        _executable_key(problem, settings, chunk, hv_ref_np, progress, runs, padded, leaves),
+        (init_keys, keys, leaves, mesh),
+        lambda: _sweep_functions(algorithm, generations, chunk, hv_ref_np, data_def,
+                                 progress is not None))
     compile_time = time.perf_counter() - t_compile
 
     t_run = time.perf_counter()
-    history: list[dict] = []
-    if resume:
-        if ckpt is None:
-            raise ValueError("resume needs a checkpoint directory")
-        t0, state, history = ckpt.load(state_shape)
-        if mesh is not None:
-            state = jax.device_put(state, NamedSharding(mesh, PartitionSpec("runs")))
-        if progress is not None and t0 > 0:
-            progress(t0, generations)
-    else:
-        t0 = 0
-        state = init_c(init_keys, data)
-    t = t0
-    while t < generations:
-        state, hist = advance_c(state, jnp.int32(t), keys, data)
-        n_live = min(chunk, generations - t)
-        history.append({k: np.asarray(v)[:, :n_live] for k, v in hist.items()})
-        t += n_live
-        if ckpt is not None:
-            ckpt.save(t, state, history)
-            history = [{k: np.concatenate([h[k] for h in history], axis=1) for k in history[0]}]
-    pop = jax.block_until_ready(jax.vmap(algorithm.population)(state))
-    run_time = time.perf_counter() - t_run
-
-    hist = {k: np.concatenate([h[k] for h in history], axis=1)[:runs] for k in history[0]} if history else {}
-    return Result(
-        algorithm=algorithm.name,
-        decisions=np.asarray(pop.x)[:runs],
-        objectives=np.asarray(pop.f)[:runs],
-        constraints=np.asarray(pop.g)[:runs],
-        cv=np.asarray(pop.cv)[:runs],
-        history=hist,
-        settings=settings,
-        compile_time=compile_time,
-        run_time=run_time,
-        aux=None if pop.aux is None else jax.tree_util.tree_map(lambda a: np.asarray(a)[:runs], pop.aux),
-    )
+    with _listening(progress) as listener:
+        t0, state, history = _start(ckpt, resume, init_c, init_keys, leaves, state_shape, mesh,
+                                    progress, generations)
+        state, history = _advance_all(advance_c, state, t0, generations, chunk, keys, leaves,
+                                      listener, ckpt, history)
+        return _result(algorithm, state, history, runs, settings, compile_time, t_run)
