@@ -163,7 +163,7 @@ def _executable_key(problem, settings, chunk, hv_ref, progress, runs, padded, le
     # The seed enters as keys, the problem's name as nothing: neither changes the program.
     config = {k: v for k, v in settings.items() if k not in ("seed", "problem")}
     ref = None if hv_ref is None else tuple(np.asarray(hv_ref).tolist())
-    shapes = None if leaves is None else tuple((np.shape(a), str(np.result_type(a))) for a in leaves)
+    shapes = None if leaves is None else tuple((np.shape(a), str(jnp.asarray(a).dtype)) for a in leaves)
     return (pkey, _fingerprint(config), chunk, ref, progress is not None, runs, padded,
             len(jax.local_devices()), shapes)
 
