@@ -1,68 +1,153 @@
-"""Time the pieces of one ANSGA-III-PPS generation on scenario3 (30 runs, N = 100), vmapped.
+"""Where one ANSGA-III-PPS generation's time goes (scenario3, 30 runs of N = 100, vmapped).
 
-    python scripts/profile_step.py [--runs 30]
+    python scripts/profile_step.py [--runs 30] [--warm 30] [--reps 10] [--hlo]
 
-Prints milliseconds per generation for: evaluating 100 offspring paths per run, the paper's
-offspring generation, the non-dominated sort of the 200-member pool, NSGA-III selection, the
-adaptive reference-point update, the per-generation HV record, and the whole step.
+Every piece is timed on the inputs it sees inside a real step (the state after ``--warm``
+generations, the pool that step builds, the survivors it keeps), with the settings the
+registered algorithm uses (the mutation's draws per child included), and the whole step is
+timed in the same process, interleaved with the pieces, so that their sum can be compared with
+it. The pieces are: the PPS update, the offspring (crossover + preference-point mutation),
+the offspring's evaluation, pooling and judging (concatenation, PPS feasibility, ideal),
+NSGA-III selection, taking the survivors and normalising them, and the adaptive reference
+points. ``--hlo`` also prints the op counts of the compiled step and of its loop bodies.
 """
 
+from __future__ import annotations
+
 import argparse
+import re
+import statistics
 import time
 
 import jax
 import jax.numpy as jnp
 
-from uavjax import metrics, scenarios
+from uavjax import scenarios
+from uavjax.algorithms import uav
+from uavjax.algorithms import uav_variation as uv
 from uavjax.algorithms.uav import UAVProblem
-from uavjax.engine import refpoints, registry, sorting, survival
+from uavjax.engine import refpoints, registry, survival
+from uavjax.engine.constraints import pps_feasibility, pps_update
+from uavjax.engine.core import concat, take
 from uavjax.engine.runner import run_keys
 
 
-def timeit(fn, *args, reps=20):
-    out = fn(*args)
-    jax.block_until_ready(out)
+def _once(fn, args):
     t = time.perf_counter()
-    for _ in range(reps):
-        out = fn(*args)
-    jax.block_until_ready(out)
-    return 1e3 * (time.perf_counter() - t) / reps
+    jax.block_until_ready(fn(*args))
+    return 1e3 * (time.perf_counter() - t)
+
+
+def pieces(prob: UAVProblem, n: int, generations: int):
+    """The step of ``make_ga`` for ansga3-pps, cut into separately jitted pieces."""
+    params = uav._table3_pps(generations)
+    pm = uv.PMParams(local_rate=uav.LOCAL_RATE)
+    variation = uav._pm_variation(prob, pm)
+    points, gap = refpoints.das_dennis(n, prob.n_obj)
+    n_orig = int(points.shape[0])
+
+    def pps(state):
+        return pps_update(state.handler, state.pop.f, state.pop.cv, params)
+
+    def offspring(key, state, h):
+        k_var, _ = jax.random.split(key)
+        return prob.clip(variation(k_var, state.pop, {"push": h.push, "t": state.t}))
+
+    def pool_judge(state, h, off):
+        pool = concat(state.pop, off)
+        infeasible, order_cv = pps_feasibility(h, pool.cv, pool.g, (uav.NOFLY,))
+        f = jnp.where(infeasible[:, None], jnp.inf, pool.f)
+        ideal = jnp.minimum(state.ideal, jnp.min(f, axis=0))
+        return pool, infeasible, order_cv, ideal
+
+    def select(key, pool, order_cv, infeasible, refs, ideal):
+        _, k_sel = jax.random.split(key)
+        ideal_in = jnp.where(jnp.isfinite(ideal), ideal, jnp.min(pool.f, axis=0))
+        return survival.nsga3_select(k_sel, pool.f, order_cv, infeasible, n, refs, ideal_in)
+
+    def take_norm(pool, idx, ideal):
+        pop = take(pool, idx)
+        ideal_in = jnp.where(jnp.isfinite(ideal), ideal, jnp.min(pop.f, axis=0))
+        return pop, refpoints.normalise(pop.f, jnp.ones((n,), bool), ideal_in)
+
+    def adapt(refs, fn):
+        return refpoints.adapt(refs, fn, gap, n_orig)
+
+    fns = dict(pps=pps, offspring=offspring, evaluate=prob.evaluate, pool_judge=pool_judge,
+               select=select, take_norm=take_norm, adapt=adapt)
+    return {k: jax.jit(jax.vmap(v)) for k, v in fns.items()}
+
+
+def hlo_counts(fn, *args) -> dict:
+    """Op counts of the optimised HLO: in all, and in each while body."""
+    text = fn.lower(*args).compile().as_text()
+    comps = re.split(r"\n(?=\S.*\{\s*$)", text, flags=re.M)
+    out = {"ops": len(re.findall(r"^\s+\S+ = ", text, flags=re.M)),
+           "while": len(re.findall(r" while\(", text)),
+           "sort": len(re.findall(r" sort\(", text)),
+           "scatter": len(re.findall(r" scatter\(", text))}
+    bodies = re.findall(r"body=(%?[\w.\-]+)", text)
+    for b in bodies:
+        name = b.lstrip("%")
+        for c in comps:
+            if re.match(rf"\s*%?{re.escape(name)} ", c):
+                out[f"body {name}"] = len(re.findall(r"^\s+\S+ = ", c, flags=re.M))
+    return out
 
 
 def main():
-    ap = argparse.ArgumentParser()
+    ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     ap.add_argument("--runs", type=int, default=30)
     ap.add_argument("--scenario", default="scenario3")
+    ap.add_argument("--warm", type=int, default=30, help="generations before the measured one")
+    ap.add_argument("--reps", type=int, default=10)
+    ap.add_argument("--hlo", action="store_true")
     args = ap.parse_args()
+    print(f"jax {jax.__version__}, jaxlib {jax.lib.__version__}, device {jax.devices()[0]}")
+    n, gens = 100, 500
     prob = UAVProblem(scenarios.get(args.scenario))
-    alg = registry.build("ansga3-pps", prob, 100, 500)
+    alg = registry.build("ansga3-pps", prob, n, gens)
     keys = run_keys(0, args.runs)
     state = jax.jit(jax.vmap(alg.init))(keys)
-    # advance a little so that the state is typical (pull stage not needed for timing)
     step = jax.jit(jax.vmap(alg.step))
-    for i in range(30):
-        state = step(state, keys + i)
-    pop = state.pop
-    pool_f = jnp.concatenate([pop.f, pop.f + 0.01], axis=1)
-    pool_cv = jnp.concatenate([pop.cv, pop.cv], axis=1)
-    results = {}
-    results["evaluate 100 paths/run"] = timeit(jax.jit(jax.vmap(prob.evaluate)), pop.x)
-    from uavjax.algorithms import uav_variation as uv
-
-    off = jax.jit(jax.vmap(lambda k, p: uv.uav_offspring(k, p, jnp.bool_(False), prob.scenario, uv.PMParams())))
-    results["offspring (crossover + mutation)"] = timeit(off, keys, pop)
-    results["nd_rank 200"] = timeit(jax.jit(jax.vmap(sorting.nd_rank)), pool_f, pool_cv)
-    sel = jax.jit(jax.vmap(lambda k, f, c, r: survival.nsga3_select(k, f, c, c > 0, 100, r, None)))
-    results["nsga3_select 200->100"] = timeit(sel, keys, pool_f, pool_cv, state.refs)
-    pts, gap = refpoints.das_dennis(100, 2)
-    fn = jax.vmap(lambda f: refpoints.normalise(f, jnp.ones(f.shape[0], bool), jnp.min(f, 0)))(pop.f)
-    ad = jax.jit(jax.vmap(lambda r, f: refpoints.adapt(r, f, gap, pts.shape[0])))
-    results["adapt refs"] = timeit(ad, state.refs, fn)
-    hv = jax.jit(jax.vmap(lambda f, c: metrics.platemo_hv(f, c, jnp.array([3.5, 3.5]))))
-    results["record HV"] = timeit(hv, pop.f, pop.cv)
-    results["whole step"] = timeit(step, state, keys)
-    for k, v in results.items():
-        print(f"{k:36s} {v:8.2f} ms")
+    for i in range(args.warm):
+        state = step(state, jax.vmap(lambda k, i=i: jax.random.fold_in(k, i))(keys))
+    p = pieces(prob, n, gens)
+    # The inputs each piece sees inside the step from `state`.
+    h = p["pps"](state)
+    off_x = p["offspring"](keys, state, h)
+    off = p["evaluate"](off_x)
+    pool, infeasible, order_cv, ideal = p["pool_judge"](state, h, off)
+    idx = p["select"](keys, pool, order_cv, infeasible, state.refs, ideal)
+    pop, fn = p["take_norm"](pool, idx, ideal)
+    calls = {
+        "PPS update": (p["pps"], (state,)),
+        "offspring (crossover + mutation)": (p["offspring"], (keys, state, h)),
+        "evaluate offspring": (p["evaluate"], (off_x,)),
+        "pool + judge + ideal": (p["pool_judge"], (state, h, off)),
+        "nsga3_select": (p["select"], (keys, pool, order_cv, infeasible, state.refs, ideal)),
+        "take + normalise": (p["take_norm"], (pool, idx, ideal)),
+        "adapt refs": (p["adapt"], (state.refs, fn)),
+        "whole step": (step, (state, keys)),
+    }
+    times = {k: [] for k in calls}
+    for _ in range(args.reps):  # interleaved: each rep times every piece once
+        for k, (f, a) in calls.items():
+            times[k].append(_once(f, a))
+    # The minimum is the least disturbed by other processes on a shared machine.
+    med = {k: min(v) for k, v in times.items()}
+    n_last = int(jnp.max(jnp.sum(infeasible, axis=1)))
+    print(f"{args.runs} runs, N = {n}, after {args.warm} generations; push stage in "
+          f"{int(jnp.sum(h.push))} runs; most infeasible in a pool: {n_last}")
+    for k, v in med.items():
+        print(f"{k:36s} {v:8.2f} ms (min of {args.reps}; median "
+              f"{statistics.median(times[k]):.2f})")
+    total = sum(v for k, v in med.items() if k != "whole step")
+    print(f"{'sum of the pieces':36s} {total:8.2f} ms")
+    print(f"{'whole step - sum':36s} {med['whole step'] - total:8.2f} ms")
+    if args.hlo:
+        for k, (f, a) in calls.items():
+            print(k, hlo_counts(f, *a))
 
 
 if __name__ == "__main__":

@@ -391,3 +391,24 @@ def test_segment_altitude_clears_both_adjacent_segments():
     assert np.all(seg[rows, j][below_ceiling & nxt_ok] == 0.0)
     assert (below_ceiling & nxt_ok).sum() > 4
     assert below_ceiling.sum() > n // 4  # the check is not vacuous
+
+
+def test_member_pick_is_kth_true_of_its_column():
+    """The table pick equals a brute-force scan for the k-th True member of the column."""
+    rng = np.random.default_rng(11)
+    n, n_w = 40, 6
+    masks = rng.random((3, n, n_w)) < np.array([0.0, 0.1, 0.7])[:, None, None]
+    masks[1, :, 2] = False  # an empty column in a non-empty pool
+    table, counts = jax.jit(uv._member_tables)(jnp.asarray(masks))
+    np.testing.assert_array_equal(counts, masks.sum(axis=1))
+    pool = rng.integers(0, 3, 500)
+    j = rng.integers(0, n_w, 500)
+    u = rng.random(500).astype(np.float32)
+    got = np.asarray(uv._pick(table, counts, jnp.asarray(pool), jnp.asarray(j), jnp.asarray(u)))
+    for i in range(500):
+        members = np.flatnonzero(masks[pool[i], :, j[i]])
+        if members.size == 0:
+            assert got[i] == 0
+        else:
+            k = min(int(np.floor(u[i] * members.size)), members.size - 1)
+            assert got[i] == members[k]

@@ -156,20 +156,62 @@ def n_mutations(n_waypoints: int, local_rate: float) -> int:
     return max(int(round(float(n_waypoints) * float(local_rate))), 0)
 
 
-def _random_member(key: jax.Array, pool: jax.Array) -> jax.Array:
-    """For each row of ``pool (N, M)`` bool, a uniformly random column that is True (0 where
-    none is; callers mask that case).
+class _Draws(NamedTuple):
+    """The random numbers of one draw of Algorithm 3 for every child (leading axis ``N``).
 
-    One uniform per row picks the ``k``-th member, ``k = floor(u * count)``, found by a
-    cumulative count: one random number per row instead of one per (row, column), which
-    matters since random bits are the costly part on a CPU.
+    Drawing them apart from the draw's arithmetic lets :func:`preference_mutation` make all
+    of its draws' numbers in one batched call per kind before its loop: on a CPU each call
+    of the counter-based generator is a small loop of its own, and inside the draw loop these
+    calls cost more than the draw's arithmetic. The numbers are the same bits as drawn one
+    draw at a time (the generator is elementwise in its keys).
     """
-    count = jnp.sum(pool, axis=1)
-    u = jax.random.uniform(key, (pool.shape[0],))
+
+    j: jax.Array  # int32, the waypoint drawn, in 1 .. N_w - 2
+    r: jax.Array  # int32, the parent of x_r before skipping the child's own index
+    u_member: jax.Array  # uniform, which member of the pool
+    u_backup: jax.Array  # uniform, Algorithm 4's backup test
+    u_flip: jax.Array  # uniform, Formula 18's half-turn
+    n_angle: jax.Array  # standard normal, Formula 18's angle
+    n_terrain: jax.Array  # (N, 2) standard normal, Formula 19
+
+
+def _draw(key: jax.Array, n: int, n_w: int, n_par: int) -> _Draws:
+    kj, kr, kpool, kprob, k18, k19 = jax.random.split(key, 6)
+    k1, k2 = jax.random.split(k18)
+    return _Draws(
+        j=jax.random.randint(kj, (n,), 1, n_w - 1),
+        r=jax.random.randint(kr, (n,), 0, n_par - 1),
+        u_member=jax.random.uniform(kpool, (n,)),
+        u_backup=jax.random.uniform(kprob, (n,)),
+        u_flip=jax.random.uniform(k1, (n,)),
+        n_angle=jax.random.normal(k2, (n,)),
+        n_terrain=jax.random.normal(k19, (n, 2)),
+    )
+
+
+def _member_tables(masks: jax.Array) -> tuple[jax.Array, jax.Array]:
+    """For membership masks ``(P, N, N_w)``: ``table[p, k, c]`` = the index of the ``(k+1)``-th
+    member (in index order) with ``masks[p, :, c]`` True (0 past the last), and ``counts[p, c]``.
+
+    Picking the ``k``-th member of column ``c`` is then one gather per child, instead of a
+    child-by-member ``(N, N)`` matrix with a running count over its rows.
+    """
+    p, n, n_w = masks.shape
+    csum = jnp.cumsum(masks.astype(jnp.int32), axis=1)
+    slot = jnp.where(masks, csum - 1, n)  # row n: dropped
+    pi = jnp.arange(p, dtype=jnp.int32)[:, None, None]
+    ci = jnp.arange(n_w, dtype=jnp.int32)[None, None, :]
+    mi = jnp.broadcast_to(jnp.arange(n, dtype=jnp.int32)[None, :, None], masks.shape)
+    table = jnp.zeros((p, n, n_w), jnp.int32).at[pi, slot, ci].set(mi, mode="drop")
+    return table, csum[:, -1, :]
+
+
+def _pick(table, counts, pool, j, u) -> jax.Array:
+    """A uniformly random member of column ``j_i`` of pool ``pool_i`` for each child: the
+    ``k``-th, ``k = floor(u count)`` (0 where the pool is empty; callers mask that case)."""
+    count = counts[pool, j]
     k = jnp.minimum(jnp.floor(u * count).astype(jnp.int32), jnp.maximum(count - 1, 0))
-    csum = jnp.cumsum(pool.astype(jnp.int32), axis=1)
-    # first column whose running count exceeds k, i.e. the (k+1)-th True column
-    return jnp.argmax(pool & (csum == (k + 1)[:, None]), axis=1)
+    return table[pool, k, j]
 
 
 def _outside_zones(xy: jax.Array, scenario: Scenario) -> jax.Array:
@@ -180,14 +222,13 @@ def _outside_zones(xy: jax.Array, scenario: Scenario) -> jax.Array:
     return jnp.all(d >= scenario.zones_r, axis=-1)
 
 
-def _zone_point(key: jax.Array, xy: jax.Array, scenario: Scenario, theta_scale,
-                margin=0.0) -> jax.Array:
+def _zone_point(u_flip: jax.Array, n_angle: jax.Array, xy: jax.Array, scenario: Scenario,
+                theta_scale, margin=0.0) -> jax.Array:
     """Formula 18 for each waypoint ``xy (N, 2)``: a point on the circle of the zone it is
     deepest in (smallest ``d / r``; for a waypoint inside no zone, whose segment violates
     elsewhere, the zone it is relatively nearest), at angle ``N(0,1) theta`` or
-    ``pi + N(0,1) theta``, ``theta`` = the waypoint's bearing from the zone's centre."""
-    k1, k2 = jax.random.split(key)
-    n = xy.shape[0]
+    ``pi + N(0,1) theta``, ``theta`` = the waypoint's bearing from the zone's centre
+    (``u_flip`` uniform and ``n_angle`` standard normal, one per waypoint)."""
     if scenario.zones_r.shape[0] == 0:
         return xy  # no zone to move to; only reachable with hand-made masks
     delta = xy[:, None, :] - scenario.zones_xy  # (N, Z, 2)
@@ -200,8 +241,8 @@ def _zone_point(key: jax.Array, xy: jax.Array, scenario: Scenario, theta_scale,
     r = scenario.zones_r[k]
     dk = xy - c
     theta = jnp.arctan2(dk[:, 1], dk[:, 0])  # atan2(0, 0) = 0: finite at the centre
-    flip = jax.random.uniform(k1, (n,)) > 0.5  # Formula 18's "if rand > 0.5": angle 0-based
-    a = jnp.where(flip, 0.0, jnp.pi) + jax.random.normal(k2, (n,)) * theta * theta_scale
+    flip = u_flip > 0.5  # Formula 18's "if rand > 0.5": angle 0-based
+    a = jnp.where(flip, 0.0, jnp.pi) + n_angle * theta * theta_scale
     return c + (r * (1.0 + margin))[:, None] * jnp.stack([jnp.cos(a), jnp.sin(a)], axis=1)
 
 
@@ -268,41 +309,53 @@ def mutation_step(
       the ``RULE_*`` codes), ``xp`` (N, 2), ``xr`` (N, 2), ``x`` (N, 2) (the waypoint before).
     """
     n, n_w, _ = paths.shape
+    d = _draw(key, n, n_w, parents_paths.shape[0])
+    fixed = _member_tables(jnp.stack([q5, q3]))
+    return _step(d, fixed, paths, parents_paths, q3b, q5b, push, scenario, params)
+
+
+def _step(d: _Draws, fixed, paths, parents_paths, q3b, q5b, push, scenario: Scenario,
+          params: PMParams):
+    """:func:`mutation_step` on drawn numbers ``d``; ``fixed`` = :func:`_member_tables` of
+    ``(q5, q3)``, which stay the same over a child's draws."""
+    n, n_w, _ = paths.shape
     n_par = parents_paths.shape[0]
-    kj, kr, kpool, kprob, k18, k19 = jax.random.split(key, 6)
     rows = jnp.arange(n)
-    j = jax.random.randint(kj, (n,), 1, n_w - 1)
+    j = d.j
     # x_r: a parent other than index i (the brief's "another individual").
-    r = jax.random.randint(kr, (n,), 0, n_par - 1)
-    r = jnp.where(r >= rows % n_par, r + 1, r) if n_par > 1 else jnp.zeros_like(r)
+    r = jnp.where(d.r >= rows % n_par, d.r + 1, d.r) if n_par > 1 else jnp.zeros_like(d.r)
     xy = paths[..., :2]
     x = xy[rows, j]
     xr = parents_paths[r, j, :2]
     mid = 0.5 * (xy[rows, j - 1] + xy[rows, j + 1])  # Formula 17
 
     pull = ~jnp.asarray(push, bool)
-    nofly = pull & ~q5b[rows, j]
-    terrain = pull & q5b[rows, j] & ~q3b[rows, j]
+    in_q5b, in_q3b = q5b[rows, j], q3b[rows, j]
+    nofly = pull & ~in_q5b
+    terrain = pull & in_q5b & ~in_q3b
 
-    # Algorithm 4 on the arrays of the branch taken (columns j_i, one row per child).
-    q = jnp.where(nofly[:, None], q5.T[j], q3.T[j])  # (N, N) child x member
-    qb = jnp.where(nofly[:, None], q5b.T[j], q3b.T[j])
-    size_q = jnp.sum(q, axis=1)
-    size_qb = jnp.sum(qb, axis=1)
+    # Algorithm 4 on the arrays of the branch taken (column j_i): pools 0, 1 = q5, q3 and
+    # 2, 3 = their backups q5', q3'.
+    t_b, c_b = _member_tables(jnp.stack([q5b, q3b]))
+    table = jnp.concatenate([fixed[0], t_b])
+    counts = jnp.concatenate([fixed[1], c_b])
+    branch = jnp.where(nofly, 0, 1)
+    size_q = counts[branch, j]
+    size_qb = counts[branch + 2, j]
     p_backup = jnp.exp(-3.0 * size_qb / n)
     p_backup = jnp.where(jnp.asarray(params.backup_complement, bool), 1.0 - p_backup, p_backup)
-    use_backup = (jax.random.uniform(kprob, (n,)) < p_backup) & (size_qb > 0)
+    use_backup = (d.u_backup < p_backup) & (size_qb > 0)
     line21 = terrain & jnp.asarray(params.terrain_member_backup, bool)
     has_q = size_q > 0
     from_member = has_q & ~line21
     from_backup = (has_q & line21) | (~has_q & use_backup)
-    pool = jnp.where(from_member[:, None], q, qb)
-    member = _random_member(kpool, pool)
+    member = _pick(table, counts, jnp.where(from_member, branch, branch + 2), j, d.u_member)
     xp_member = xy[member, j]
 
     span = scenario.upper[:2] - scenario.lower[:2]
-    gauss = x + params.sigma_terrain * span * jax.random.normal(k19, (n, 2))  # Formula 19
-    circle = _zone_point(k18, x, scenario, params.theta_scale, params.zone_margin)  # Formula 18
+    gauss = x + params.sigma_terrain * span * d.n_terrain  # Formula 19
+    circle = _zone_point(d.u_flip, d.n_angle, x, scenario, params.theta_scale,
+                         params.zone_margin)  # Formula 18
 
     rule = jnp.where(nofly, RULE_NOFLY, jnp.where(terrain, RULE_TERRAIN, RULE_LINE))
     rule = jnp.where((nofly | terrain) & from_member, RULE_MEMBER, rule)
@@ -333,8 +386,8 @@ def mutation_step(
     # the constraint joins (the text: "we add new individuals that satisfy the constraints").
     ok5 = _outside_zones(new_xy, scenario)
     ok3 = z >= ground + scenario.h_min - 1e-5 * jnp.maximum(1.0, jnp.abs(ground))
-    q5b = q5b.at[rows, j].set(q5b[rows, j] | (nofly & ok5))
-    q3b = q3b.at[rows, j].set(q3b[rows, j] | (terrain & ok3))
+    q5b = q5b.at[rows, j].set(in_q5b | (nofly & ok5))
+    q3b = q3b.at[rows, j].set(in_q3b | (terrain & ok3))
     info = {"j": j, "rule": rule, "xp": xp, "xr": xr, "x": x}
     return paths, q3b, q5b, info
 
@@ -351,8 +404,9 @@ def preference_mutation(
 ) -> jax.Array:
     """Algorithm 3 lines 4-31: ``n = round(N_w P_l)`` preference-point mutations per child.
 
-    Draw ``t`` of every child runs at once (:func:`mutation_step`); a ``lax.fori_loop`` runs the
-    ``n`` draws in order, so the draws of one child are sequential exactly as in the paper
+    Draw ``t`` of every child runs at once (:func:`mutation_step` with the key
+    ``fold_in(key, t)``; its random numbers for all ``n`` draws are made before the loop, the
+    same bits); a ``lax.scan`` runs the ``n`` draws in order, so the draws of one child are sequential exactly as in the paper
     (each sees the waypoints and the backup arrays left by the previous ones). Relaxed: the
     paper loops child by child, so child ``i`` would also see the backup entries and mutated
     waypoints of children ``< i``; here draw ``t`` sees everything done in draws ``< t`` by
@@ -374,18 +428,20 @@ def preference_mutation(
       Mutated paths ``(N, N_w, 3)``; start and end untouched.
     """
     parents_paths = _paths_of(parents, scenario)
-    n_draws = n_mutations(children_paths.shape[1], params.local_rate)
+    n, n_w, _ = children_paths.shape
+    n_draws = n_mutations(n_w, params.local_rate)
+    draws = jax.vmap(lambda t: _draw(jax.random.fold_in(key, t), n, n_w, parents_paths.shape[0]))(
+        jnp.arange(n_draws, dtype=jnp.uint32))
+    fixed = _member_tables(jnp.stack([q5, q3]))
 
-    def body(t, carry):
+    def body(carry, d):
         paths, q3b, q5b = carry
-        paths, q3b, q5b, _ = mutation_step(
-            jax.random.fold_in(key, t), paths, parents_paths, q3, q5, q3b, q5b, push,
-            scenario, params,
-        )
-        return paths, q3b, q5b
+        paths, q3b, q5b, _ = _step(d, fixed, paths, parents_paths, q3b, q5b, push, scenario,
+                                   params)
+        return (paths, q3b, q5b), None
 
     # Algorithm 3 lines 4-5: the backups start as copies of q3 and q5.
-    paths, _, _ = jax.lax.fori_loop(0, n_draws, body, (children_paths, q3, q5))
+    (paths, _, _), _ = jax.lax.scan(body, (children_paths, q3, q5), draws)
     return paths
 
 
