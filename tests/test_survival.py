@@ -1,9 +1,12 @@
 """NSGA-II and NSGA-III survival against NumPy transcriptions (tests/numpy_nsga3.py)."""
 
+from collections import Counter
+
 import jax
 import jax.numpy as jnp
 import numpy as np
 import numpy_nsga3 as ref
+from scipy import stats
 
 from uavjax.engine.refpoints import das_dennis, init_refpoints
 from uavjax.engine.sorting import nd_rank
@@ -13,6 +16,7 @@ Z3, _ = das_dennis(15, 3)  # p = 4, 15 points
 REFS3 = init_refpoints(Z3, 20)  # 5 invalid slots must never matter
 N2, N = 40, 20
 DRAWS = 3000
+SUBSET_DRAWS = DRAWS  # the same key shape: _nsga3_many compiles once
 
 
 _nsga3 = jax.jit(nsga3_select, static_argnums=(3, 4))
@@ -89,6 +93,40 @@ def test_nsga3_selection_distribution_matches_numpy():
         assert np.all(got[ranks > last] == 0.0)
 
 
+def _subset_counts(sel):
+    return Counter(tuple(np.sort(s)) for s in np.asarray(sel))
+
+
+def _homogeneity_p(a: Counter, b: Counter) -> float:
+    """Chi-square test that two samples of selected subsets come from one distribution
+    (subsets expected fewer than 5 times in either sample are pooled into one category)."""
+    keys = sorted(set(a) | set(b))
+    table = np.array([[a[k] for k in keys], [b[k] for k in keys]], float)
+    expected = table.sum(axis=0) * table.sum(axis=1, keepdims=True) / table.sum()
+    big = np.all(expected >= 5, axis=0)
+    table = np.concatenate([table[:, big], table[:, ~big].sum(axis=1, keepdims=True)], axis=1)
+    table = table[:, table.sum(axis=0) > 0]
+    return stats.chi2_contingency(table).pvalue
+
+
+def test_niching_subsets_equal_in_distribution_to_sequential():
+    # The one-pass niching against the sequential procedure (PlatEMO's LastSelection, in
+    # NumPy): the whole selected subset, not only per-member rates, has the same distribution.
+    # Cases: K = 3 of a 17-member last front; a constrained case with K = 7; no earlier front
+    # (every rho0 = 0, K = 20 of 25, so the closest-first picks and several levels matter).
+    keys = jax.random.split(jax.random.PRNGKey(5), SUBSET_DRAWS)
+    rng = np.random.default_rng(4)
+    for seed, constrained in [(2, False), (10, True), (16, False)]:
+        F, cv = _random_case(seed, constrained)
+        got = _subset_counts(_nsga3_many(keys, F, cv))
+        fronts = ref.split_fronts(F, cv, N)
+        want = _subset_counts([ref.nsga3_select(F, cv, N, Z3, rng, fronts=fronts)
+                               for _ in range(SUBSET_DRAWS)])
+        assert len(want) >= 20 and max(want.values()) < 0.2 * SUBSET_DRAWS  # random enough
+        p = _homogeneity_p(got, want)
+        assert p > 1e-3, (seed, p)
+
+
 def test_nsga2_select_fronts_then_crowding():
     rng = np.random.default_rng(9)
     for constrained in (False, True):
@@ -107,12 +145,12 @@ def test_nsga2_select_fronts_then_crowding():
         lf = np.flatnonzero(ranks == last)
         cd = ref.crowding(ref.constrained(F, cv)[lf], np.zeros(len(lf), int))
         kept, dropped = cd[sel[lf]], cd[~sel[lf]]
-        if len(dropped) and len(kept):
-            assert kept.min() >= dropped.max()
+        assert len(dropped) and len(kept)  # the case truncates its last front
+        assert kept.min() >= dropped.max()
         if constrained:
             feas = cv <= 0
-            if feas.sum() >= 25:
-                assert np.all(feas[idx])
+            assert feas.sum() >= 25  # enough feasible members: none infeasible may survive
+            assert np.all(feas[idx])
 
 
 def test_nsga2_random_ties_among_boundaries():
@@ -122,5 +160,10 @@ def test_nsga2_random_ties_among_boundaries():
     picks = jax.jit(jax.vmap(lambda k: nsga2_select(k, F, jnp.zeros(4), None, 3)))(
         jax.random.split(jax.random.PRNGKey(0), 200))
     counts = np.bincount(np.asarray(picks).ravel(), minlength=4)
-    assert np.all(counts > 100) and counts.sum() == 600
+    assert counts.sum() == 600 and len(np.unique(np.asarray(picks)[0])) == 3
+    # Each of 200 draws drops one member uniformly: drops ~ Binomial(200, 1/4) per member,
+    # mean 50, sd 6.1; a uniformity test and a 4.5 sd band around the expected 150 kept.
+    drops = 200 - counts
+    assert stats.chisquare(drops).pvalue > 1e-3
+    assert np.all(np.abs(counts - 150) <= 4.5 * np.sqrt(200 * 0.25 * 0.75))
     assert np.asarray(nd_rank(F)).tolist() == [0, 0, 0, 0]

@@ -12,7 +12,7 @@ from __future__ import annotations
 import jax
 import jax.numpy as jnp
 
-from uavjax.engine.refpoints import RefPoints, argmin_first, associate, niche_counts, normalise
+from uavjax.engine.refpoints import RefPoints, associate, niche_counts, normalise
 from uavjax.engine.sorting import crowding_distance, nd_rank
 
 
@@ -52,6 +52,55 @@ def nsga2_select(key: jax.Array, F: jax.Array, cv: jax.Array, infeasible: jax.Ar
     return jnp.sort(order[:n]).astype(jnp.int32)
 
 
+def _before(key_a, key_b, n):
+    """``(n, n)`` bool: row ``a`` comes before column ``b`` in the lexicographic order of the
+    key tuples ``key_a`` (per row), ``key_b`` (per column), the member index breaking ties.
+    Keys are ``(n,)`` arrays; an ``n x n`` comparison instead of a multi-operand sort, which
+    XLA's CPU backend runs through a compiled comparator call per comparison."""
+    idx = jnp.arange(n)
+    less = idx[:, None] < idx[None, :]
+    for ka, kb in zip(reversed(key_a), reversed(key_b), strict=True):
+        less = (ka[:, None] < kb[None, :]) | ((ka[:, None] == kb[None, :]) & less)
+    return less
+
+
+def niche_levels(key: jax.Array, cand: jax.Array, assoc: jax.Array, dist: jax.Array,
+                 rho0: jax.Array, K: jax.Array) -> jax.Array:
+    """Deb & Jain's niching (Algorithm 4) in one pass: which ``K`` of the last-front
+    candidates ``cand`` survive, given their references ``assoc``, distances ``dist`` and the
+    niche counts ``rho0`` of the fronts already kept.
+
+    The sequential procedure repeatedly takes a reference of least current niche count that
+    still has a candidate (uniformly among ties) and from it the closest candidate when its
+    count is 0, else a uniformly random one, and increments the count. Each reference ``j``
+    therefore gives its candidates in a pick order, the closest first when ``rho0_j = 0`` and
+    otherwise uniformly random, and its ``o``-th pick (0-based) happens at count level
+    ``rho0_j + o``. Levels are consumed in increasing order, and within a level every
+    reference holds at most one pick, taken in uniformly random order. So the survivors are the
+    ``K`` candidates with the smallest ``(level, u)``, ``u`` uniform: the same distribution of
+    survivors, without a loop of ``K`` iterations. A partly consumed last level keeps a
+    uniformly random subset of its picks, as the sequential procedure does.
+
+    Returns ``(N2,)`` bool, the chosen candidates.
+    """
+    n2 = cand.shape[0]
+    k_order, k_level = jax.random.split(key)
+    # 32 random bits per member: ties (which the member index would break) have probability
+    # about N2^2 / 2^33.
+    v = jax.random.bits(k_order, (n2,), jnp.uint32)
+    u = jax.random.bits(k_level, (n2,), jnp.uint32)
+    same = (assoc[:, None] == assoc[None, :]) & cand[:, None] & cand[None, :]
+    zero = rho0[assoc] == 0
+    # The closest candidate of a reference with rho0 = 0 (first index on equal distance).
+    closer = _before((dist,), (dist,), n2)
+    first = zero & cand & ~jnp.any(same & closer, axis=0)
+    prio = jnp.where(first, 0, 1)
+    o = jnp.sum(same & _before((prio, v), (prio, v), n2), axis=0)
+    level = jnp.where(cand, rho0[assoc] + o, n2 + rho0.shape[0])
+    rank = jnp.sum(cand[:, None] & _before((level, u), (level, u), n2), axis=0)
+    return cand & (rank < K)
+
+
 def nsga3_select(
     key: jax.Array,
     F: jax.Array,
@@ -75,13 +124,13 @@ def nsga3_select(
     5. ``K`` times: among the references that still have an unchosen ``F_l`` member
        associated, take one with the smallest ``rho_j`` (uniformly random among equal minima);
        if ``rho_j = 0`` choose its candidate with the smallest perpendicular distance, else a
-       uniformly random candidate; ``rho_j += 1``.
+       uniformly random candidate; ``rho_j += 1``. Done in one pass by :func:`niche_levels`,
+       which gives the same distribution of survivors.
 
     Step 5 restricts the draw to references with candidates. PlatEMO's ``LastSelection``
     draws among all non-excluded minima and excludes a reference when it has no candidate,
     then redraws; since an excluded reference never regains candidates, the two give the same
-    distribution of choices. Every iteration chooses a member, so the loop runs exactly ``K``
-    times.
+    distribution of choices.
 
     Args:
       key: PRNG key for the random ties.
@@ -98,50 +147,20 @@ def nsga3_select(
       int32 ``(n,)`` indices, ascending (and the info dict if asked).
     """
     F = jnp.asarray(F)
-    N2, M = F.shape
     C = refs.points.shape[0]
     ranks, last = _fronts_until(F, cv, infeasible, n)
     nxt = ranks < last
-    cand0 = ranks == last
-    s_t = nxt | cand0
+    cand = ranks == last
+    s_t = nxt | cand
     if ideal is None:
         ideal = jnp.min(jnp.where(s_t[:, None], F, jnp.inf), axis=0)
     Fn = normalise(F, s_t, ideal)
     assoc, dist = associate(Fn, refs.points, refs.valid)
     rho0 = niche_counts(assoc, nxt, C)
     K = n - jnp.sum(nxt, dtype=jnp.int32)
-    refs_idx = jnp.arange(C)
-    big = jnp.iinfo(jnp.int32).max
-
-    members_idx = jnp.arange(N2)
-    # All tie-breaking draws up front: threefry inside the loop dominated its cost.
-    k_ref, k_mem = jax.random.split(key)
-    u_ref = jax.random.uniform(k_ref, (n, C))
-    u_mem = jax.random.uniform(k_mem, (n, N2))
-
-    def cond(state):
-        return state[0] < K
-
-    def body(state):
-        # n_cand[j]: unchosen last-front members still associated with j, kept incrementally
-        # (no scatter inside the loop: it is the hot path under vmap).
-        i, chosen, rho, n_cand = state
-        has = n_cand > 0
-        r = jnp.where(has, rho, big)
-        ties = has & (r == jnp.min(r))
-        j = argmin_first(jnp.where(ties, u_ref[i], 2.0))
-        members = cand0 & ~chosen & (assoc == j)
-        closest = argmin_first(jnp.where(members, dist, jnp.inf))
-        rand = argmin_first(jnp.where(members, u_mem[i], 2.0))
-        s = jnp.where(rho[j] == 0, closest, rand)
-        chosen = chosen | (members_idx == s)
-        hit = (refs_idx == j).astype(jnp.int32)
-        return i + 1, chosen, rho + hit, n_cand - hit
-
-    init = (jnp.int32(0), jnp.zeros((N2,), bool), rho0, niche_counts(assoc, cand0, C))
-    _, chosen, rho, _ = jax.lax.while_loop(cond, body, init)
-    selected = nxt | chosen
+    selected = nxt | niche_levels(key, cand, assoc, dist, rho0, K)
     idx = jnp.nonzero(selected, size=n, fill_value=0)[0].astype(jnp.int32)
     if return_info:
+        rho = niche_counts(assoc, selected, C)
         return idx, {"Fn": Fn, "assoc": assoc, "dist": dist, "rho": rho}
     return idx
