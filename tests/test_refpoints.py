@@ -36,7 +36,14 @@ def test_das_dennis_lattice():
     # Two-layer (M = 8, p1 = 3, p2 = 2): the inner layer is w / 2 + 1 / 16.
     W8, _ = das_dennis(156, 8, floor=0.0)
     np.testing.assert_allclose(W8.sum(axis=1), 1.0)
-    assert np.sum(np.all(W8 >= 1 / 16 - 1e-12, axis=1)) >= 36
+    # No outer point (coordinates in {0, 1/3, 2/3, 1}) has all eight >= 1/16, so the rows that
+    # do are the C(9, 7) = 36 inner points, each w / 2 + 1 / 16 with w on the p = 2 lattice.
+    inner = W8[np.all(W8 >= 1 / 16 - 1e-12, axis=1)]
+    assert inner.shape == (36, 8)
+    w = (inner - 1 / 16) * 2
+    np.testing.assert_allclose(w * 2, np.round(w * 2), atol=1e-12)
+    np.testing.assert_allclose(w.sum(axis=1), 1.0)
+    assert len(np.unique(np.round(w * 2), axis=0)) == 36
 
 
 def test_normalise_hand_case():
@@ -133,6 +140,104 @@ def test_adapt_capacity_overflow_keeps_originals():
     assert np.all(np.asarray(out.valid[:3]))
     assert int(out.valid.sum()) <= 4
     assert np.all(np.isfinite(np.asarray(out.points)))
+
+
+def adapt_buffer_numpy(P, V, F, n_original, gap):
+    """``adapt`` on a fixed buffer, transcribed loop by loop (float64): candidates of the
+    expanded points in slot order, the sign test, PlatEMO's stable unique on 1e-4-rounded
+    rows, the k-th new point into the k-th free slot (none left: dropped), and the deletion
+    of unassociated added points. Returns ``(P, V, dropped)``, ``dropped`` the number of new
+    points that found no free slot."""
+    P, V = np.array(P, np.float64), np.array(V, bool)
+    C, M = P.shape
+    F = np.asarray(F, np.float64)
+
+    def rho_of():
+        with np.errstate(invalid="ignore"):  # free slots are zero rows
+            D = ref.perp_dist(F, P)
+        D[:, ~V] = np.inf
+        return np.bincount(D.argmin(axis=1), minlength=C)
+
+    rho, changed, dropped = rho_of(), True, 0
+    while np.any(V & (rho >= 2)) and changed:
+        changed = False
+        existing = {tuple(np.round(P[i] * 1e4)) for i in np.flatnonzero(V)}
+        seen = set()
+        for i in np.flatnonzero(V & (rho >= 2)):
+            for j in range(M):
+                c = P[i] - gap / M
+                c[j] += gap
+                if np.any(c < -1e-6):
+                    continue
+                c = np.maximum(c, 0.0)
+                k = tuple(np.round(c * 1e4))
+                if k in existing or k in seen:
+                    continue
+                seen.add(k)
+                free = np.flatnonzero(~V)
+                if len(free) == 0:
+                    dropped += 1
+                    continue
+                P[free[0]], V[free[0]], changed = c, True, True
+        rho = rho_of()
+    V[n_original:] &= rho[n_original:] > 0
+    return P, V, dropped
+
+
+def _adapt_generations(refs, Fs, gap, n_original):
+    def step(r, F):
+        r = adapt(r, F, gap, n_original)
+        return r, r
+
+    return jax.lax.scan(step, refs, Fs)[1]
+
+
+_adapt_gens = jax.jit(_adapt_generations, static_argnums=(2, 3))
+
+
+def _generations(seed, n_gens, n, m):
+    """Survivors clustered on a few directions per generation (so that niches overflow and
+    points are added), a different cluster each generation (so that earlier additions lose
+    their members and are deleted)."""
+    rng = np.random.default_rng(seed)
+    out = []
+    for _ in range(n_gens):
+        centres = rng.dirichlet(np.ones(m), 3)
+        F = centres[rng.integers(0, 3, n)] + 0.04 * rng.normal(size=(n, m))
+        out.append(np.abs(F) * rng.uniform(0.9, 1.1, (n, 1)))
+    return np.asarray(out, np.float32)
+
+
+@pytest.mark.parametrize("m, n_pts, capacity", [(2, 20, 64), (2, 20, 26), (3, 10, 13)])
+def test_adapt_over_generations_matches_buffer_reference(m, n_pts, capacity):
+    # Several generations in a row: points added in earlier generations take part in the
+    # next association, expansion and deletion; with a small buffer, additions that find no
+    # free slot are dropped. The compiled buffer must equal the loop transcription slot for
+    # slot, and, with room to spare, its set must equal PlatEMO's Adaptive.m applied
+    # generation after generation.
+    Z, gap = das_dennis(n_pts, m)
+    Fs = _generations(m + capacity, 8, 30, m)
+    out = _adapt_gens(init_refpoints(Z, capacity), Fs, gap, len(Z))
+    P, V = np.asarray(init_refpoints(Z, capacity).points), np.zeros(capacity, bool)
+    V[: len(Z)] = True
+    z_platemo, total_dropped, carried, deleted = Z.astype(np.float64), 0, 0, 0
+    for g in range(len(Fs)):
+        prev_added = V & (np.arange(capacity) >= len(Z))
+        P, V, dropped = adapt_buffer_numpy(P, V, Fs[g], len(Z), gap)
+        total_dropped += dropped
+        carried += np.sum(prev_added & V)
+        deleted += np.sum(prev_added & ~V)
+        np.testing.assert_array_equal(np.asarray(out.valid[g]), V)
+        np.testing.assert_allclose(np.asarray(out.points[g])[V], P[V], atol=1e-5)
+        z_platemo = ref.adaptive(Fs[g], z_platemo, len(Z), gap)
+        if total_dropped == 0:
+            want = z_platemo[np.lexsort(z_platemo.T[::-1])]
+            np.testing.assert_allclose(_valid_set(RefPoints(out.points[g], out.valid[g])), want,
+                                       atol=1e-5)
+    # The cases have teeth: additions survive into later generations and others are deleted;
+    # the small buffers overflow, the large one never does.
+    assert carried > 0 and deleted > 0
+    assert (total_dropped > 0) == (capacity < 32), total_dropped
 
 
 def test_refpoints_ride_in_scan_and_vmap():

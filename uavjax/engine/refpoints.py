@@ -227,8 +227,8 @@ def adapt(
        ``rho >= 2`` spawns ``M`` points ``z - gap / M + gap e_j`` (an ``M``-simplex of side
        ``gap`` centred on ``z``); candidates with a negative coordinate are dropped, then
        duplicates (of the existing set or of earlier candidates: PlatEMO's stable ``unique``
-       after rounding to 1e-4, done here by a stable lexicographic sort) are dropped; ``rho`` is
-       recomputed on the enlarged set.
+       after rounding to 1e-4, done here by comparing the candidates with the set and with
+       each other) are dropped; ``rho`` is recomputed on the enlarged set.
     3. Finally every added point (index ``>= n_original``) with ``rho == 0`` is removed. The
        original points are never removed.
 
@@ -261,18 +261,17 @@ def adapt(
         mask = jnp.ones((N,), bool)
     rounds = C if max_rounds is None else int(max_rounds)
     offs = gap * jnp.eye(M, dtype=points.dtype) - gap / M  # row j = gap e_j - gap / M
-    pos = jnp.arange(C + C * M)
+    # At most N // 2 points have rho >= 2 (the counts sum to at most N), so the candidates of a
+    # round fit E * M rows: compare those, not the whole buffer's C * M, and without a sort.
+    E = max(N // 2, 1)
+    earlier = jnp.arange(E * M)[:, None] > jnp.arange(E * M)[None, :]
 
-    def first_occurrence(rows, active):
-        """``active`` rows whose 1e-4-rounded value no earlier active row shares (stable)."""
-        key = jnp.round(rows * DUPLICATE_SCALE).astype(jnp.int32)
-        # lexsort: last key is primary. Inactive rows sort last; ties keep position order.
-        order = jnp.lexsort((pos, *[key[:, j] for j in range(M - 1, -1, -1)], ~active))
-        ks, act = key[order], active[order]
-        same_prev = jnp.concatenate([jnp.array([False]), jnp.all(ks[1:] == ks[:-1], axis=1)])
-        same_prev = same_prev & act & jnp.concatenate([jnp.array([False]), act[:-1]])
-        first = act & ~same_prev
-        return jnp.zeros_like(active).at[order].set(first)
+    def same_rows(a, b):
+        """``(len(a), len(b))``: the rows agree in every (rounded integer) coordinate."""
+        eq = jnp.ones((a.shape[0], b.shape[0]), bool)
+        for j in range(M):
+            eq = eq & (a[:, j][:, None] == b[:, j][None, :])
+        return eq
 
     def counts(pts, val):
         assoc, _ = associate(Fn_selected, pts, val)
@@ -284,17 +283,21 @@ def adapt(
 
     def body(state):
         pts, val, rho, changed, it = state
-        expand = val & (rho >= 2)
-        cand = (pts[:, None, :] + offs[None, :, :]).reshape(C * M, M)
-        ok = jnp.repeat(expand, M) & jnp.all(cand >= -NEGATIVE_TOL, axis=1)
+        # Points to expand, in slot order (the order candidates take free slots in).
+        src = jnp.nonzero(val & (rho >= 2), size=E, fill_value=C)[0]
+        cand = (pts[jnp.minimum(src, C - 1)][:, None, :] + offs[None, :, :]).reshape(E * M, M)
+        ok = jnp.repeat(src < C, M) & jnp.all(cand >= -NEGATIVE_TOL, axis=1)
         cand = jnp.maximum(cand, 0.0)
-        rows = jnp.concatenate([pts, cand], axis=0)
-        first = first_occurrence(rows, jnp.concatenate([val, ok]))
-        ok = first[C:]
+        # PlatEMO's stable unique after rounding: a candidate goes if it rounds to an existing
+        # point or to an earlier candidate that passed the sign test.
+        kc = jnp.round(cand * DUPLICATE_SCALE).astype(jnp.int32)
+        kp = jnp.round(pts * DUPLICATE_SCALE).astype(jnp.int32)
+        dup = jnp.any(same_rows(kc, kp) & val[None, :], axis=1)
+        dup = dup | jnp.any(same_rows(kc, kc) & earlier & ok[None, :], axis=1)
+        ok = ok & ~dup
         # k-th surviving candidate goes to the k-th free slot; beyond the free slots: dropped.
-        free = jnp.nonzero(~val, size=C * M, fill_value=C)[0]
-        order = jnp.cumsum(ok) - 1
-        slot = jnp.where(ok, free[jnp.clip(order, 0, C * M - 1)], C)
+        free = jnp.nonzero(~val, size=E * M, fill_value=C)[0]
+        slot = jnp.where(ok, free[jnp.clip(jnp.cumsum(ok) - 1, 0, E * M - 1)], C)
         pts = pts.at[slot].set(cand, mode="drop")
         val = val.at[slot].set(True, mode="drop")
         added = jnp.any(slot < C)
