@@ -394,17 +394,17 @@ def test_segment_altitude_clears_both_adjacent_segments():
 
 
 def test_member_pick_is_kth_true_of_its_column():
-    """The table pick equals a brute-force scan for the k-th True member of the column."""
+    """The binary-search pick equals a brute-force scan for the k-th True member."""
     rng = np.random.default_rng(11)
     n, n_w = 40, 6
     masks = rng.random((3, n, n_w)) < np.array([0.0, 0.1, 0.7])[:, None, None]
     masks[1, :, 2] = False  # an empty column in a non-empty pool
-    table, counts = jax.jit(uv._member_tables)(jnp.asarray(masks))
-    np.testing.assert_array_equal(counts, masks.sum(axis=1))
+    csum = jax.jit(uv._running_counts)(jnp.asarray(masks))
+    np.testing.assert_array_equal(csum[:, -1], masks.sum(axis=1))
     pool = rng.integers(0, 3, 500)
     j = rng.integers(0, n_w, 500)
     u = rng.random(500).astype(np.float32)
-    got = np.asarray(uv._pick(table, counts, jnp.asarray(pool), jnp.asarray(j), jnp.asarray(u)))
+    got = np.asarray(uv._pick(csum, jnp.asarray(pool), jnp.asarray(j), jnp.asarray(u)))
     for i in range(500):
         members = np.flatnonzero(masks[pool[i], :, j[i]])
         if members.size == 0:

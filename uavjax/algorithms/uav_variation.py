@@ -189,29 +189,31 @@ def _draw(key: jax.Array, n: int, n_w: int, n_par: int) -> _Draws:
     )
 
 
-def _member_tables(masks: jax.Array) -> tuple[jax.Array, jax.Array]:
-    """For membership masks ``(P, N, N_w)``: ``table[p, k, c]`` = the index of the ``(k+1)``-th
-    member (in index order) with ``masks[p, :, c]`` True (0 past the last), and ``counts[p, c]``.
-
-    Picking the ``k``-th member of column ``c`` is then one gather per child, instead of a
-    child-by-member ``(N, N)`` matrix with a running count over its rows.
-    """
-    p, n, n_w = masks.shape
-    csum = jnp.cumsum(masks.astype(jnp.int32), axis=1)
-    slot = jnp.where(masks, csum - 1, n)  # row n: dropped
-    pi = jnp.arange(p, dtype=jnp.int32)[:, None, None]
-    ci = jnp.arange(n_w, dtype=jnp.int32)[None, None, :]
-    mi = jnp.broadcast_to(jnp.arange(n, dtype=jnp.int32)[None, :, None], masks.shape)
-    table = jnp.zeros((p, n, n_w), jnp.int32).at[pi, slot, ci].set(mi, mode="drop")
-    return table, csum[:, -1, :]
+def _running_counts(masks: jax.Array) -> jax.Array:
+    """``csum[p, m, c]`` = members ``0 .. m`` with ``masks[p, :, c]`` True (int32, like
+    ``masks (P, N, N_w)``); the last row holds the column counts."""
+    return jnp.cumsum(masks.astype(jnp.int32), axis=1)
 
 
-def _pick(table, counts, pool, j, u) -> jax.Array:
+def _pick(csum, pool, j, u) -> jax.Array:
     """A uniformly random member of column ``j_i`` of pool ``pool_i`` for each child: the
-    ``k``-th, ``k = floor(u count)`` (0 where the pool is empty; callers mask that case)."""
-    count = counts[pool, j]
+    ``k``-th, ``k = floor(u count)`` (0 where the pool is empty; callers mask that case).
+
+    The ``k``-th member is the first ``m`` whose running count exceeds ``k``, found by a
+    binary search of ``log2 N`` steps, each one gather per child: no child-by-member
+    ``(N, N)`` matrix.
+    """
+    n = csum.shape[1]
+    count = csum[pool, n - 1, j]
     k = jnp.minimum(jnp.floor(u * count).astype(jnp.int32), jnp.maximum(count - 1, 0))
-    return table[pool, k, j]
+    lo = jnp.zeros_like(k)
+    hi = jnp.full_like(k, n - 1)
+    for _ in range(max(n - 1, 1).bit_length()):
+        mid = (lo + hi) // 2
+        right = csum[pool, mid, j] <= k
+        lo = jnp.where(right, mid + 1, lo)
+        hi = jnp.where(right, hi, mid)
+    return jnp.where(count > 0, lo, 0)
 
 
 def _outside_zones(xy: jax.Array, scenario: Scenario) -> jax.Array:
@@ -310,13 +312,13 @@ def mutation_step(
     """
     n, n_w, _ = paths.shape
     d = _draw(key, n, n_w, parents_paths.shape[0])
-    fixed = _member_tables(jnp.stack([q5, q3]))
+    fixed = _running_counts(jnp.stack([q5, q3]))
     return _step(d, fixed, paths, parents_paths, q3b, q5b, push, scenario, params)
 
 
 def _step(d: _Draws, fixed, paths, parents_paths, q3b, q5b, push, scenario: Scenario,
           params: PMParams):
-    """:func:`mutation_step` on drawn numbers ``d``; ``fixed`` = :func:`_member_tables` of
+    """:func:`mutation_step` on drawn numbers ``d``; ``fixed`` = :func:`_running_counts` of
     ``(q5, q3)``, which stay the same over a child's draws."""
     n, n_w, _ = paths.shape
     n_par = parents_paths.shape[0]
@@ -336,12 +338,10 @@ def _step(d: _Draws, fixed, paths, parents_paths, q3b, q5b, push, scenario: Scen
 
     # Algorithm 4 on the arrays of the branch taken (column j_i): pools 0, 1 = q5, q3 and
     # 2, 3 = their backups q5', q3'.
-    t_b, c_b = _member_tables(jnp.stack([q5b, q3b]))
-    table = jnp.concatenate([fixed[0], t_b])
-    counts = jnp.concatenate([fixed[1], c_b])
+    csum = jnp.concatenate([fixed, _running_counts(jnp.stack([q5b, q3b]))])
     branch = jnp.where(nofly, 0, 1)
-    size_q = counts[branch, j]
-    size_qb = counts[branch + 2, j]
+    size_q = csum[branch, n - 1, j]
+    size_qb = csum[branch + 2, n - 1, j]
     p_backup = jnp.exp(-3.0 * size_qb / n)
     p_backup = jnp.where(jnp.asarray(params.backup_complement, bool), 1.0 - p_backup, p_backup)
     use_backup = (d.u_backup < p_backup) & (size_qb > 0)
@@ -349,7 +349,7 @@ def _step(d: _Draws, fixed, paths, parents_paths, q3b, q5b, push, scenario: Scen
     has_q = size_q > 0
     from_member = has_q & ~line21
     from_backup = (has_q & line21) | (~has_q & use_backup)
-    member = _pick(table, counts, jnp.where(from_member, branch, branch + 2), j, d.u_member)
+    member = _pick(csum, jnp.where(from_member, branch, branch + 2), j, d.u_member)
     xp_member = xy[member, j]
 
     span = scenario.upper[:2] - scenario.lower[:2]
@@ -432,7 +432,7 @@ def preference_mutation(
     n_draws = n_mutations(n_w, params.local_rate)
     draws = jax.vmap(lambda t: _draw(jax.random.fold_in(key, t), n, n_w, parents_paths.shape[0]))(
         jnp.arange(n_draws, dtype=jnp.uint32))
-    fixed = _member_tables(jnp.stack([q5, q3]))
+    fixed = _running_counts(jnp.stack([q5, q3]))
 
     def body(carry, d):
         paths, q3b, q5b = carry
