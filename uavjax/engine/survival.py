@@ -12,6 +12,7 @@ from __future__ import annotations
 import jax
 import jax.numpy as jnp
 
+from uavjax.engine.order import kth_smallest
 from uavjax.engine.refpoints import RefPoints, associate, niche_counts, normalise
 from uavjax.engine.sorting import crowding_distance, nd_rank
 
@@ -22,9 +23,9 @@ def _fronts_until(F, cv, infeasible, n):
     if n > N2:
         raise ValueError(f"cannot select n = {n} of {N2} members")
     ranks = nd_rank(F, cv, infeasible, n_stop=n)
-    # Rank of the last front: the smallest r with |{rank <= r}| >= n.
-    sorted_ranks = jnp.sort(ranks)
-    last = sorted_ranks[n - 1]
+    # Rank of the last front: the smallest r with |{rank <= r}| >= n, the n-th smallest rank
+    # (ranks <= N2 are exact in float32; top_k instead of a full sort).
+    last = kth_smallest(ranks.astype(jnp.float32), n - 1).astype(jnp.int32)
     return ranks, last
 
 
