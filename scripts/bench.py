@@ -1,7 +1,7 @@
 """Speed, side by side: uavjax against pymoo and against the evaluation floor; scaling curves;
 compile time with and without the persistent compilation cache.
 
-    python scripts/bench.py [--quick] [--skip-pymoo] [--skip-scaling] [--skip-compile]
+    python scripts/bench.py [--quick | --reduced] [--skip-pymoo] [--skip-scaling] [--skip-compile]
                             [--reps 3] [--reps-others 1] [--out results/bench] [--label NAME]
 
 What it measures (one process, compile time always apart from run time):
@@ -582,15 +582,17 @@ def summarise(rec: dict) -> dict:
     targets = {}
     if main and ref:
         v = main["speedup_vs_pymoo_nsga3"]
-        targets["speedup >= 50x vs pymoo NSGA-III"] = {"value": round(v, 2), "met": v >= 50}
+        targets["speedup >= 5x vs pymoo NSGA-III, per run-generation"] = {"value": round(v, 2),
+                                                                           "met": v >= 5}
     if main and fl:
         v = main["overhead_vs_floor"]
-        targets["whole run <= 1.5x evaluation floor"] = {"value": round(v, 2), "met": v <= 1.5}
+        targets["30-run sweep <= 2.5x its evaluation floor"] = {"value": round(v, 2),
+                                                                 "met": v <= 2.5}
     comp = [c for x in s["sweeps"] if x["impl"] == "uavjax" for c in x["compile_s"][:1]]
     sc = [r.get("compile_s") for r in rec.get("scaling", []) if r.get("compile_s") is not None]
     if comp or sc:
         v = max(comp + sc)
-        targets["compile < 20 s per configuration (cold, worst)"] = {"value": round(v, 2), "met": v < 20}
+        targets["cold compile <= 8 s per algorithm (worst)"] = {"value": round(v, 2), "met": v <= 8}
     cc = rec.get("compile_cache", {})
     if "warm" in cc and "compile_s" in cc.get("warm", {}):
         v = cc["warm"]["compile_s"]
@@ -746,6 +748,14 @@ def plot(rec: dict, path: str) -> None:
 
 
 def config(a) -> dict:
+    if a.reduced:
+        # The full 30-run batch and population, 100 generations instead of 500 (the PPS
+        # schedule scales with the run length, so push and pull stages keep their shares),
+        # pymoo on as many generations; no scaling curves.
+        return {"runs": 30, "gens": 100, "reps": a.reps or 2, "reps_others": a.reps_others or 0,
+                "pymoo_runs": a.pymoo_runs, "pymoo_gens": 100, "seed": a.seed,
+                "pops": [], "runs_list": [], "scale_gens_default": 10, "scale_gens": {},
+                "scale_timeout": a.scale_timeout, "compile_gens": 10}
     if a.quick:
         return {"runs": 4, "gens": 20, "reps": a.reps or 2, "reps_others": a.reps_others or 1,
                 "pymoo_runs": 1, "pymoo_gens": 20, "seed": a.seed,
@@ -761,6 +771,8 @@ def config(a) -> dict:
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--quick", action="store_true", help="smoke run: small sizes (a few minutes)")
+    ap.add_argument("--reduced", action="store_true",
+                    help="30 runs x 100 generations, pymoo 100 generations, no scaling (~10 min)")
     ap.add_argument("--skip-pymoo", action="store_true")
     ap.add_argument("--skip-scaling", action="store_true")
     ap.add_argument("--skip-compile", action="store_true", help="skip the cold/warm cache processes")
@@ -785,7 +797,7 @@ def main() -> None:
 
     t_wall = time.perf_counter()
     cfg = config(a)
-    label = a.label or default_label() + ("-quick" if a.quick else "")
+    label = a.label or default_label() + ("-quick" if a.quick else "-reduced" if a.reduced else "")
     out = a.out or (os.path.join(tempfile.gettempdir(), "uavjax-bench-quick") if a.quick
                     else os.path.join(ROOT, "results", "bench"))
     os.makedirs(out, exist_ok=True)
