@@ -102,8 +102,12 @@ def _version(mod: str) -> str | None:
 def machine_info() -> dict:
     import jax
 
+    import uavjax
+
     dev = jax.devices()[0]
     return {
+        # The package measured: PYTHONPATH may point at another commit's export.
+        "uavjax_package": os.path.dirname(uavjax.__file__),
         "jax": jax.__version__, "jaxlib": _version("jaxlib"), "numpy": _version("numpy"),
         "pymoo": _version("pymoo"), "python": platform.python_version(),
         "device": f"{dev.platform}: {dev.device_kind}", "n_devices": jax.device_count(),
