@@ -1,5 +1,5 @@
-"""Waypoint export: the geodetic conversion against hand formulas and ellipsoid lengths, and
-the three file formats read back with ``json`` and a line parser."""
+"""Waypoint export: the PROJ conversion against pyproj's geodesic and a published geodesic
+value, and the three file formats read back (``json``, pymavlink's ``mavwp``, shapely)."""
 
 from __future__ import annotations
 
@@ -8,6 +8,7 @@ import math
 import os
 
 import numpy as np
+import pyproj
 import pytest
 from helpers import clear_altitudes
 
@@ -55,69 +56,91 @@ def bad(sc3):
 
 
 # ----------------------------------------------------------------------------- conversion
+#
+# References independent of the module: pyproj's geodesic (Karney's algorithm, not the
+# projection the module uses), a published geodesic test value, and textbook properties of the
+# transverse Mercator with unit scale on its central meridian.
+
+GEOD = pyproj.Geod(ellps="WGS84")
 
 
-def _radii(lat_deg):
-    a, e2 = E._WGS84_A, E._WGS84_E2
-    s2 = math.sin(math.radians(lat_deg)) ** 2
-    return a * (1 - e2) / (1 - e2 * s2) ** 1.5, a / math.sqrt(1 - e2 * s2)
+def _dms(d, m, s):
+    return d + m / 60 + s / 3600
+
+
+def test_published_geodesic_reference():
+    # Flinders Peak -> Buninyong (Vincenty 1975; Geoscience Australia's worked example):
+    # 54 972.271 m, forward azimuth 306 deg 52' 05.37". The reference itself, then the module.
+    lat1, lon1 = -_dms(37, 57, 3.72030), _dms(144, 25, 29.52440)
+    lat2, lon2 = -_dms(37, 39, 10.15610), _dms(143, 55, 35.38390)
+    az, _, s = GEOD.inv(lon1, lat1, lon2, lat2)
+    assert abs(s - 54972.271) < 1e-3 and abs(az % 360 - _dms(306, 52, 5.37)) < 1e-5
+    origin = (lat1, lon1, 0.0)
+    p = E.geodetic_to_local(lat2, lon2, 0.0, origin, units="m")
+    # 44 km west of the central meridian the scale is 1 + E^2 / 2R^2 at most (2.4e-5), so the
+    # frame's straight distance lies within 1.4 m of the geodesic, and above it.
+    d = math.hypot(p[0], p[1])
+    assert 0.0 <= d - 54972.271 < 54972.271 * (p[0] ** 2 / (2 * 6.371e6**2)) + 1e-3
+    # Bearing: grid azimuth = true azimuth - convergence (gamma ~ dlon sin lat, here ~0 at the
+    # origin's meridian, growing westward); within 0.2 deg on this line.
+    grid_az = math.degrees(math.atan2(p[0], p[1])) % 360
+    assert abs(grid_az - az % 360) < 0.2
+    lat, lon, _ = E.local_to_geodetic(p, origin, units="m")
+    assert GEOD.inv(lon, lat, lon2, lat2)[2] < 1e-3  # back at Buninyong within 1 mm
 
 
 @pytest.mark.parametrize("origin", [ORIGIN, (-33.9, 151.2, 0.0), (0.0, 179.95, 10.0), (70.0, -20.0, -5.0)])
-def test_round_trip_and_origin(origin):
+def test_round_trip_below_a_millimetre_over_300_km(origin):
     rng = np.random.default_rng(1)
-    pts = np.c_[rng.uniform(-300, 300, (200, 2)), rng.uniform(-1, 5, 200)]
+    pts = np.c_[rng.uniform(-150, 150, (400, 2)), rng.uniform(-1, 5, 400)]
+    pts = np.r_[pts, [[-150, -150, 0], [150, 150, 0], [-150, 150, 1], [150, -150, 2]]]
     lat, lon, alt = E.local_to_geodetic(pts, origin)
     assert np.all((lon >= -180) & (lon < 180))
-    back = E.geodetic_to_local(lat, lon, alt, origin)
-    np.testing.assert_allclose(back, pts, atol=1e-9)
     np.testing.assert_allclose(alt, origin[2] + 1000 * pts[:, 2], atol=1e-9)
+    back = E.geodetic_to_local(lat, lon, alt, origin)
+    assert np.max(np.abs(back - pts)) * 1000 < 1e-3  # metres
+    # The other way, lat/lon -> local -> lat/lon, measured on the ellipsoid.
+    loc = E.geodetic_to_local(lat, lon, alt, origin)
+    lat2, lon2, _ = E.local_to_geodetic(loc, origin)
+    assert np.max(GEOD.inv(lon, lat, lon2, lat2)[2]) < 1e-3
     lat0, lon0, alt0 = E.local_to_geodetic([0.0, 0.0, 0.0], origin)
-    assert abs(lat0 - origin[0]) < 1e-10 and abs(((lon0 - origin[1] + 180) % 360) - 180) < 1e-10
-    assert abs(alt0 - origin[2]) < 1e-9
-
-
-def test_small_offsets_match_radii_of_curvature():
-    # 1 km east / north of the origin: dlon = 1000 / (N cos lat), dlat = 1000 / M.
-    lat, lon, _ = E.local_to_geodetic([[1.0, 0.0, 0.0], [0.0, 1.0, 0.0]], ORIGIN)
-    m, n = _radii(ORIGIN[0])
-    dlon = math.degrees(1000.0 / (n * math.cos(math.radians(ORIGIN[0]))))
-    dlat = math.degrees(1000.0 / m)
-    assert abs((lon[0] - ORIGIN[1]) / dlon - 1) < 1e-6
-    # East on the tangent plane is a great circle: it leaves the parallel equatorward by
-    # x^2 tan(lat) / 2N (8.5 cm after 1 km at 47 deg).
-    drop = math.degrees(1000.0**2 * math.tan(math.radians(ORIGIN[0])) / (2 * n) / m)
-    assert abs((ORIGIN[0] - lat[0]) / drop - 1) < 1e-3
-    assert abs((lat[1] - ORIGIN[0]) / dlat - 1) < 1e-6 and abs(lon[1] - ORIGIN[1]) < 1e-9
-    # Units: metres give the same place as km / 1000.
-    a = E.local_to_geodetic([[1234.0, -567.0, 89.0]], ORIGIN, units="m")
-    b = E.local_to_geodetic([[1.234, -0.567, 0.089]], ORIGIN, units="km")
-    np.testing.assert_allclose(np.r_[a], np.r_[b], atol=1e-10)
-
-
-def _ground_length(a, b, origin, n=2000):
-    """Length on the ellipsoid of the image of the model segment a-b (dense ECEF chords)."""
-    t = np.linspace(0, 1, n + 1)[:, None]
-    lat, lon, _ = E.local_to_geodetic(a + t * (b - a), origin)
-    q = E._ecef(np.radians(lat), np.radians(lon), np.zeros_like(lat))
-    return np.sum(np.linalg.norm(np.diff(q, axis=0), axis=1)) / 1000.0
+    assert GEOD.inv(origin[1], origin[0], lon0, lat0)[2] < 1e-6 and abs(alt0 - origin[2]) < 1e-9
 
 
 @pytest.mark.parametrize("lat0", [0.0, 45.0, 70.0])
-def test_lengths_kept_at_300_km_scale(lat0):
+def test_central_meridian_true_and_scale_off_it(lat0):
     origin = (lat0, 10.0, 0.0)
-    rng = np.random.default_rng(2)
-    segs = [((0, 0), (300, 300)), ((0, 300), (300, 300)), ((300, 0), (300, 300))]
-    segs += [(tuple(rng.uniform(0, 300, 2)), tuple(rng.uniform(0, 300, 2))) for _ in range(12)]
-    worst = 0.0
-    for a, b in segs:
-        a3, b3 = np.r_[a, 0.0], np.r_[b, 0.0]
-        model = np.linalg.norm(b3 - a3)
-        worst = max(worst, abs(_ground_length(a3, b3, origin) / model - 1))
-    assert worst < 5e-4  # documented: within 0.05 %
-    # Distances from the origin are kept (azimuthal equidistant to first order).
-    far = np.array([300.0, 300.0, 0.0])
-    assert abs(_ground_length(np.zeros(3), far, origin) / np.linalg.norm(far) - 1) < 2e-5
+    # Along the central meridian the transverse Mercator keeps length exactly: (0, y) lies
+    # y from the origin along the geodesic, due north.
+    y = np.array([-150.0, -20.0, 1.0, 75.0, 150.0])
+    lat, lon, _ = E.local_to_geodetic(np.c_[0 * y, y, 0 * y], origin)
+    az, _, s = GEOD.inv(np.full(5, 10.0), np.full(5, lat0), lon, lat)
+    np.testing.assert_allclose(s, 1000 * np.abs(y), atol=1e-3)
+    np.testing.assert_allclose(np.abs(lon - 10.0), 0.0, atol=1e-9)
+    # Off it, a short north-south step at easting E is longer in the frame by the scale
+    # factor k = 1 + E^2 / 2R^2 (+ O(E^4)), R^2 = M N the Gaussian radius (textbook series).
+    a, f = 6378137.0, 1 / 298.257223563
+    e2 = f * (2 - f)
+    sl2 = math.sin(math.radians(lat0)) ** 2
+    r2 = a * a * (1 - e2) / (1 - e2 * sl2) ** 2
+    for e_km in (30.0, 150.0, -150.0):
+        pts = np.array([[e_km, -0.05, 0.0], [e_km, 0.05, 0.0]])
+        la, lo, _ = E.local_to_geodetic(pts, origin)
+        ground = GEOD.inv(lo[0], la[0], lo[1], la[1])[2]
+        k = 100.0 / ground
+        assert abs(k - (1 + (1000 * e_km) ** 2 / (2 * r2))) < 2e-6
+    # The docs' figure: within 2.8e-4 over a map centred on the origin, 150 km each way.
+    assert 1 + (150e3) ** 2 / (2 * r2) - 1 < 2.8e-4
+
+
+def test_units_metres_and_km_agree():
+    a = E.local_to_geodetic([[1234.0, -567.0, 89.0]], ORIGIN, units="m")
+    b = E.local_to_geodetic([[1.234, -0.567, 0.089]], ORIGIN, units="km")
+    np.testing.assert_allclose(np.r_[a], np.r_[b], atol=1e-10)
+    # 1 km north of the origin is 1 km away on the geodesic, due north.
+    lat, lon, _ = E.local_to_geodetic([0.0, 1.0, 0.0], ORIGIN)
+    az, _, s = GEOD.inv(ORIGIN[1], ORIGIN[0], lon, lat)
+    assert abs(s - 1000.0) < 1e-4 and abs(az) < 1e-7
 
 
 # ----------------------------------------------------------------------------- formats

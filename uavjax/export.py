@@ -3,8 +3,9 @@
 A path lives in the scenario's local frame: ``x`` east, ``y`` north, ``z`` up, in the
 scenario's ``units`` (km for the paper's maps), with the local origin ``(0, 0, 0)`` at the
 scenario's geographic ``origin = (lat_deg, lon_deg, alt_m)``. :func:`local_to_geodetic` maps
-it to WGS84 latitude, longitude and altitude above mean sea level; ``docs/export.md`` states
-the conversion and its error at the paper's 300 km scale (under 0.1 % of a distance).
+it to WGS84 latitude, longitude and altitude above mean sea level with PROJ (pyproj, the
+optional ``geo`` extra): the local frame is a transverse Mercator centred on the origin
+(:mod:`uavjax.geo.frame`); ``docs/export.md`` states its distortion.
 
 Safety: :func:`export` runs :func:`uavjax.problem.certify` first and refuses
 (:class:`ExportRefused`) a path that certification rejects, naming the failing limits, unless
@@ -23,7 +24,6 @@ relative-to-home frame would make every altitude depend on where the vehicle is 
 from __future__ import annotations
 
 import json
-import math
 import os
 import tempfile
 from collections.abc import Iterable, Sequence
@@ -42,11 +42,6 @@ __all__ = [
     "export_waypoints",
     "export",
 ]
-
-# WGS84 ellipsoid.
-_WGS84_A = 6378137.0
-_WGS84_F = 1.0 / 298.257223563
-_WGS84_E2 = _WGS84_F * (2.0 - _WGS84_F)
 
 # Placeholder origin for a scenario without one (the paper's maps have no place on Earth).
 # Exports with it carry a warning: the positions are real numbers, but not a real place.
@@ -78,98 +73,14 @@ def _unit_metres(units: str) -> float:
         raise ValueError(f"unknown units {units!r}; expected one of {sorted(_UNIT_METRES)}") from None
 
 
-def _ecef(lat: np.ndarray, lon: np.ndarray, h: np.ndarray) -> np.ndarray:
-    """Geodetic (radians, metres) -> ECEF metres ``(..., 3)``."""
-    s, c = np.sin(lat), np.cos(lat)
-    n = _WGS84_A / np.sqrt(1.0 - _WGS84_E2 * s * s)
-    return np.stack(
-        [(n + h) * c * np.cos(lon), (n + h) * c * np.sin(lon), (n * (1.0 - _WGS84_E2) + h) * s],
-        axis=-1,
-    )
-
-
-def _geodetic(p: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """ECEF metres ``(..., 3)`` -> geodetic latitude and longitude (radians).
-
-    Bowring's formula followed by fixed-point iterations: converges to well below 1e-12 rad
-    for points within a few hundred km of the surface.
-    """
-    x, y, z = p[..., 0], p[..., 1], p[..., 2]
-    lon = np.arctan2(y, x)
-    r = np.hypot(x, y)
-    lat = np.arctan2(z, r * (1.0 - _WGS84_E2))
-    for _ in range(6):
-        s = np.sin(lat)
-        n = _WGS84_A / np.sqrt(1.0 - _WGS84_E2 * s * s)
-        lat = np.arctan2(z + _WGS84_E2 * n * s, r)
-    return lat, lon
-
-
-def _enu_basis(lat0: float, lon0: float) -> np.ndarray:
-    """Rows: unit east, north, up at ``(lat0, lon0)`` (radians), in ECEF."""
-    sl, cl = math.sin(lat0), math.cos(lat0)
-    so, co = math.sin(lon0), math.cos(lon0)
-    return np.array(
-        [[-so, co, 0.0], [-sl * co, -sl * so, cl], [cl * co, cl * so, sl]], dtype=np.float64
-    )
-
-
-def _stretch(east: Any, north: Any, lat0: float, *, inverse: bool) -> tuple[np.ndarray, np.ndarray]:
-    """Radial stretch between model distance ``s`` and tangent-plane distance ``d``.
-
-    Projecting a tangent-plane point down the ellipsoid normal shortens its distance from the
-    origin: on a sphere of radius ``R`` the ground arc is ``R atan(d / R)``. Placing the model
-    point ``s`` at ``d = R tan(s / R)`` on the plane instead makes the arc from the origin
-    equal ``s`` (an azimuthal equidistant map), with ``R`` the ellipsoid's normal radius of
-    curvature in that azimuth, ``1/R = cos^2(a)/M + sin^2(a)/N`` (Euler). ``inverse=True``
-    maps plane ``d`` back to ``s = R atan(d / R)``.
-    """
-    east = np.asarray(east, np.float64)
-    north = np.asarray(north, np.float64)
-    s2 = math.sin(lat0) ** 2
-    w = 1.0 - _WGS84_E2 * s2
-    m = _WGS84_A * (1.0 - _WGS84_E2) / w**1.5  # meridian radius
-    n = _WGS84_A / math.sqrt(w)  # prime-vertical radius
-    d = np.hypot(east, north)
-    safe = np.where(d > 0.0, d, 1.0)
-    cos2 = np.where(d > 0.0, (north / safe) ** 2, 1.0)
-    r = 1.0 / (cos2 / m + (1.0 - cos2) / n)
-    other = r * np.arctan(d / r) if inverse else r * np.tan(d / r)
-    factor = np.where(d > 0.0, other / safe, 1.0)
-    return east * factor, north * factor
-
-
-def _check_origin(origin: Sequence[float]) -> tuple[float, float, float]:
-    if origin is None or len(origin) != 3:
-        raise ValueError(f"origin must be (lat_deg, lon_deg, alt_m), got {origin!r}")
-    lat, lon, alt = (float(v) for v in origin)
-    if not (-89.0 <= lat <= 89.0) or not (-180.0 <= lon <= 180.0) or not math.isfinite(alt):
-        raise ValueError(
-            f"origin latitude must lie in [-89, 89] and longitude in [-180, 180], got {origin!r}"
-        )
-    return lat, lon, alt
-
-
 def local_to_geodetic(
     points: Any, origin: Sequence[float], units: str = "km"
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """Local tangent-plane ``(x east, y north, z up)`` -> WGS84 ``(lat_deg, lon_deg, alt_m)``.
+    """Local ``(x east, y north, z up)`` -> WGS84 ``(lat_deg, lon_deg, alt_m)``, by PROJ.
 
-    The horizontal position ``(x, y)`` becomes a point of the plane tangent to the WGS84
-    ellipsoid at the origin (ENU frame), pushed out radially from ``s = |(x, y)|`` to
-    ``R tan(s / R)`` (:func:`_stretch`), and its latitude and longitude are those of the foot
-    of the ellipsoid normal through it (plane -> ECEF -> geodetic, exact). Without the stretch
-    the normal projection would shorten every distance from the origin by ``~ s^3 / 3R^2``
-    (626 m at 424 km); with it, distances from the origin are kept and the map is azimuthal
-    equidistant to first order. The altitude is ``alt = origin_alt + z`` in metres: the model
-    measures ``z`` above a datum that follows the Earth (its terrain heights do too), so the
-    tangent plane's rise above the ellipsoid (``s^2 / 2R``, 14 km at 424 km) is deliberately
-    not added.
-
-    Error (measured, ``docs/export.md``): over a 300 x 300 km map, any straight model segment
-    keeps its length on the ellipsoid to within 0.05 % (the tangential scale ``sin(t) / t``,
-    ``t = s / R``, is 0.074 % short at the far corner), a 45 km zone's circumference to within
-    0.03 %; altitudes are exact; :func:`geodetic_to_local` inverts it to 1e-11 km.
+    The local frame is the scenario's transverse Mercator centred on ``origin``
+    (:class:`uavjax.geo.frame.LocalFrame`; its distortion is stated there and in
+    ``docs/export.md``); ``alt = origin_alt + z`` in metres.
 
     Args:
       points: ``(K, 3)`` (or ``(3,)``) local coordinates in ``units``.
@@ -179,44 +90,20 @@ def local_to_geodetic(
     Returns:
       ``(lat_deg, lon_deg, alt_m)``, float64 arrays of shape ``(K,)`` (or scalars' shape).
     """
-    lat0, lon0, alt0 = _check_origin(origin)
-    k = _unit_metres(units)
-    p = np.asarray(points, dtype=np.float64) * k
-    if p.shape[-1] != 3:
-        raise ValueError(f"points must have shape (..., 3), got {p.shape}")
-    la0, lo0 = math.radians(lat0), math.radians(lon0)
-    basis = _enu_basis(la0, lo0)
-    p0 = _ecef(np.float64(la0), np.float64(lo0), np.float64(0.0))
-    east, north = _stretch(p[..., 0], p[..., 1], la0, inverse=False)
-    plane = p0 + east[..., None] * basis[0] + north[..., None] * basis[1]
-    lat, lon = _geodetic(plane)
-    lon_deg = (np.degrees(lon) + 180.0) % 360.0 - 180.0
-    return np.degrees(lat), lon_deg, alt0 + p[..., 2]
+    from uavjax.geo.frame import frame
+
+    _unit_metres(units)
+    return frame(origin, units).to_geodetic(points)
 
 
 def geodetic_to_local(
     lat_deg: Any, lon_deg: Any, alt_m: Any, origin: Sequence[float], units: str = "km"
 ) -> np.ndarray:
-    """Inverse of :func:`local_to_geodetic`: ``(..., 3)`` local ``(x, y, z)`` in ``units``.
+    """Inverse of :func:`local_to_geodetic`: ``(..., 3)`` local ``(x, y, z)`` in ``units``."""
+    from uavjax.geo.frame import frame
 
-    The ellipsoid normal through ``(lat, lon)`` meets the tangent plane at height ``h``
-    solving ``up . (P(lat, lon, h) - P0) = 0``; since ``P`` is affine in ``h`` along the
-    normal ``n``, ``h = -up . (P(lat, lon, 0) - P0) / (up . n)`` (closed form, exact).
-    """
-    lat0, lon0, alt0 = _check_origin(origin)
-    k = _unit_metres(units)
-    la0, lo0 = math.radians(lat0), math.radians(lon0)
-    basis = _enu_basis(la0, lo0)
-    p0 = _ecef(np.float64(la0), np.float64(lo0), np.float64(0.0))
-    lat = np.radians(np.asarray(lat_deg, np.float64))
-    lon = np.radians(np.asarray(lon_deg, np.float64))
-    q = _ecef(lat, lon, np.zeros_like(lat))
-    normal = np.stack([np.cos(lat) * np.cos(lon), np.cos(lat) * np.sin(lon), np.sin(lat)], -1)
-    h = -((q - p0) @ basis[2]) / (normal @ basis[2])
-    plane = q + h[..., None] * normal - p0
-    east, north = _stretch(plane @ basis[0], plane @ basis[1], la0, inverse=True)
-    up = np.asarray(alt_m, np.float64) - alt0
-    return np.stack([east, north, up], axis=-1) / k
+    _unit_metres(units)
+    return frame(origin, units).to_local(lat_deg, lon_deg, alt_m)
 
 
 # --------------------------------------------------------------------------- helpers

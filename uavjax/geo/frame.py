@@ -1,0 +1,120 @@
+"""The local metric frame of a scenario, by PROJ (pyproj): forward and inverse.
+
+A scenario's ``(x, y, z)`` are metres or km (its ``units``) in a **transverse Mercator**
+projection of the WGS84 ellipsoid centred on the scenario's origin ``(lat0, lon0, alt0)``:
+``+proj=tmerc +lat_0=lat0 +lon_0=lon0 +k_0=1 +x_0=0 +y_0=0 +datum=WGS84``. So the origin is
+``(0, 0)``, ``y`` is grid north (true north along the central meridian ``lon0``; elsewhere
+the grid is turned from true north by the meridian convergence, about ``(lon - lon0) sin
+lat``), and ``z`` is the height above the datum, ``alt = alt0 + z`` (metres).
+
+Distortion: the scale is exact along the central meridian and grows with the distance ``E``
+east or west of it as ``k = 1 + E^2 / 2R^2 + ...`` (``R`` about 6371 km): 1.1e-5 at 30 km,
+2.8e-4 at 150 km, 1.1e-3 at 300 km (``docs/scenario-files.md`` tabulates it). A map whose
+origin lies at its centre (the default for files written in latitude and longitude) keeps
+the whole of a 300 km map within 2.8e-4. PROJ's transverse Mercator (Poder / Engsager) is
+accurate to well under a millimetre within thousands of km of the central meridian, so the
+forward-inverse round trip is exact for planning purposes (tested: < 1 mm over 300 km).
+"""
+
+from __future__ import annotations
+
+import functools
+import math
+from collections.abc import Sequence
+from typing import Any
+
+import numpy as np
+
+from uavjax.geo import GeoError, require
+
+__all__ = ["LocalFrame", "frame", "parse_crs", "UNIT_METRES", "scale_error"]
+
+UNIT_METRES = {"km": 1000.0, "m": 1.0}
+
+
+def scale_error(easting_m: float) -> float:
+    """The transverse Mercator's scale error ``k - 1`` at ``easting_m`` from the central
+    meridian, to second order on a sphere of radius 6371 km (the number the docs quote)."""
+    return easting_m**2 / (2.0 * 6_371_000.0**2)
+
+
+def parse_crs(text: Any, field: str = "crs") -> Any:
+    """A :class:`pyproj.CRS` from a user string; :class:`GeoError` naming ``field`` if PROJ does
+    not know it."""
+    pyproj = require("pyproj", f"{field} (a coordinate reference system)")
+    try:
+        return pyproj.CRS.from_user_input(text)
+    except pyproj.exceptions.CRSError:
+        raise GeoError(f"{field}: PROJ does not know the coordinate reference system {text!r}") from None
+
+
+def _check_origin(origin: Sequence[float]) -> tuple[float, float, float]:
+    if origin is None or len(origin) != 3:
+        raise ValueError(f"origin must be (lat_deg, lon_deg, alt_m), got {origin!r}")
+    lat, lon, alt = (float(v) for v in origin)
+    if not (-89.0 <= lat <= 89.0) or not (-180.0 <= lon <= 180.0) or not math.isfinite(alt):
+        raise ValueError(
+            f"origin latitude must lie in [-89, 89] and longitude in [-180, 180], got {origin!r}"
+        )
+    return lat, lon, alt
+
+
+class LocalFrame:
+    """The transverse Mercator frame centred on ``origin``, lengths in ``units``.
+
+    Attributes:
+      origin: ``(lat_deg, lon_deg, alt_m)`` of the local ``(0, 0, 0)``.
+      units: ``"km"`` or ``"m"``; ``scale`` metres per unit.
+      crs: the frame as a :class:`pyproj.CRS` (metres), for rasterio and shapely data.
+    """
+
+    def __init__(self, origin: Sequence[float], units: str = "km") -> None:
+        if units not in UNIT_METRES:
+            raise ValueError(f"unknown units {units!r}; expected one of {sorted(UNIT_METRES)}")
+        pyproj = require("pyproj", "the local metric frame (geographic coordinates)")
+        self.origin = _check_origin(origin)
+        self.units = units
+        self.scale = UNIT_METRES[units]
+        lat0, lon0, _ = self.origin
+        self.proj4 = (
+            f"+proj=tmerc +lat_0={lat0!r} +lon_0={lon0!r} +k_0=1 +x_0=0 +y_0=0 "
+            "+datum=WGS84 +units=m +no_defs +type=crs"
+        )
+        self.crs = pyproj.CRS.from_proj4(self.proj4)
+        self._fwd = pyproj.Transformer.from_crs("EPSG:4326", self.crs, always_xy=True)
+        self._inv = pyproj.Transformer.from_crs(self.crs, "EPSG:4326", always_xy=True)
+
+    def to_local(self, lat_deg: Any, lon_deg: Any, alt_m: Any = 0.0) -> np.ndarray:
+        """WGS84 ``(lat, lon, alt_m)`` -> local ``(..., 3)`` in ``units``."""
+        lat = np.asarray(lat_deg, np.float64)
+        lon = np.asarray(lon_deg, np.float64)
+        e, n = self._fwd.transform(lon, lat, errcheck=True)
+        up = np.broadcast_to(np.asarray(alt_m, np.float64) - self.origin[2], np.shape(e))
+        return np.stack(np.broadcast_arrays(e, n, up), axis=-1) / self.scale
+
+    def to_geodetic(self, points: Any) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """Local ``(..., 3)`` in ``units`` -> WGS84 ``(lat_deg, lon_deg, alt_m)``."""
+        p = np.asarray(points, np.float64) * self.scale
+        if p.shape[-1] != 3:
+            raise ValueError(f"points must have shape (..., 3), got {p.shape}")
+        lon, lat = self._inv.transform(p[..., 0], p[..., 1], errcheck=True)
+        lon = (np.asarray(lon) + 180.0) % 360.0 - 180.0
+        return np.asarray(lat), lon, self.origin[2] + p[..., 2]
+
+    def from_crs(self, crs: Any, xs: Any, ys: Any) -> tuple[np.ndarray, np.ndarray]:
+        """Coordinates ``(xs, ys)`` of ``crs`` (in its axis order east/north, i.e. lon/lat
+        for geographic CRSs) -> local horizontal ``(x, y)`` in ``units``."""
+        pyproj = require("pyproj", "coordinate conversion")
+        t = pyproj.Transformer.from_crs(crs, self.crs, always_xy=True)
+        x, y = t.transform(np.asarray(xs, np.float64), np.asarray(ys, np.float64), errcheck=True)
+        return np.asarray(x) / self.scale, np.asarray(y) / self.scale
+
+
+@functools.lru_cache(maxsize=32)
+def _frame(origin: tuple[float, float, float], units: str) -> LocalFrame:
+    return LocalFrame(origin, units)
+
+
+def frame(origin: Sequence[float], units: str = "km") -> LocalFrame:
+    """The (cached) :class:`LocalFrame` of ``origin`` and ``units``."""
+    return _frame(tuple(float(v) for v in origin), str(units))
