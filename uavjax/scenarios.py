@@ -267,13 +267,14 @@ class ScenarioError(ValueError):
 _UNITS = ("km", "m")
 _KEYS = {
     "": {"name", "constraint_model", "literal_g3", "units", "origin", "path", "bounds",
-         "limits", "terrain", "zones"},
+         "limits", "terrain", "zones", "crs", "zones_file"},
     "origin": {"lat", "lon", "alt"},
     "path": {"start", "end", "n_waypoints", "n_samples", "n_samples_safe"},
     "bounds": {"lower", "upper"},
     "limits": {"h_min", "theta_max_deg", "alpha_max_deg", "l_min", "l_max"},
     "terrain.peaks": {"type", "peaks"},
     "terrain.grid": {"type", "file", "format", "xy_scale", "z_scale"},
+    "terrain.geotiff": {"type", "file", "nodata", "resolution"},
     "peak": {"h", "o1", "o2", "L1", "L2"},
     "zone": {"x", "y", "r"},
 }
@@ -285,6 +286,7 @@ _REQUIRED = {
     "limits": {"h_min", "theta_max_deg", "alpha_max_deg", "l_min", "l_max"},
     "terrain.peaks": {"type", "peaks"},
     "terrain.grid": {"type", "file"},
+    "terrain.geotiff": {"type", "file"},
     "peak": {"h", "o1", "o2", "L1", "L2"},
     "zone": {"x", "y", "r"},
 }
@@ -423,6 +425,89 @@ def _matplotlib_dem(f: _File, need: Any, units: str):
     return x, y, elev[::-1] * to_units
 
 
+class _GeoInput:
+    """The geographic parts of a scenario file: ``crs``, GeoTIFF terrain and ``zones_file``.
+
+    They need the optional geo packages, imported only when a file uses them; a
+    :class:`~uavjax.geo.GeoError` (a missing package or a CRS PROJ does not know) becomes one
+    :class:`ScenarioError` line naming the file."""
+
+    def __init__(self, f: _File, doc: dict, path: Path, origin: tuple | None, units: str) -> None:
+        self.f, self.doc, self.path, self.origin, self.units = f, doc, path, origin, units
+        self.crs = f.string(doc["crs"], "crs") if "crs" in doc else None
+        self.zones_file = f.string(doc["zones_file"], "zones_file") if "zones_file" in doc else None
+        self.frame = None
+        self.zoneset = None
+
+    def _guard(self, fn, *args):
+        from uavjax.geo import GeoError
+
+        try:
+            return fn(*args)
+        except GeoError as e:
+            raise ScenarioError(f"{self.f.path}: {e}") from None
+
+    def _frame(self, field: str):
+        if self.frame is None:
+            if self.origin is None:
+                raise self.f.fail(field, "needs a geographic [origin] (or crs) to place the local frame")
+            from uavjax.geo.frame import frame
+
+            self.frame = self._guard(frame, self.origin, self.units)
+        return self.frame
+
+    def convert(self, start, end, lower, upper, zones):
+        if self.crs is None:
+            return start, end, lower, upper, zones
+        from uavjax.geo.mission import convert
+
+        m = self._guard(convert, self.crs, self.origin, start, end, lower, upper, zones,
+                        self.units, self.f.fail)
+        self.frame, self.origin = m.frame, m.origin
+        return m.start, m.end, m.lower, m.upper, m.zones
+
+    def geotiff(self, te: dict, lower, upper):
+        fr = self._frame("terrain")
+        name = self.f.string(te["file"], "terrain.file")
+        file = self.path.parent / name
+        if not file.is_file():
+            raise self.f.fail("terrain.file", f"elevation file not found: {str(file)!r}")
+        nodata = te.get("nodata", "error")
+        if nodata != "error":
+            nodata = self.f.number(nodata, "terrain.nodata")
+        res = te.get("resolution")
+        if res is not None:
+            res = self.f.number(res, "terrain.resolution", lo=0, lo_open=True)
+        from uavjax.geo.raster import read_geotiff
+
+        return self._guard(lambda: read_geotiff(file, fr, lower, upper, nodata=nodata,
+                                                resolution=res, fail=self.f.fail))
+
+    def zone_circles(self) -> list:
+        if self.zones_file is None:
+            return []
+        fr = self._frame("zones_file")
+        file = self.path.parent / self.zones_file
+        if not file.is_file():
+            raise self.f.fail("zones_file", f"file not found: {str(file)!r}")
+        from uavjax.geo.zones import load_zones
+
+        self.zoneset = self._guard(load_zones, file, fr, self.f.fail)
+        return list(self.zoneset.circles)
+
+    def check_points(self, start, end) -> None:
+        """Start and end must lie outside every polygon zone (circles are checked with the
+        file's own zones)."""
+        if self.zoneset is None:
+            return
+        from uavjax.geo.zones import point_in_polygon
+
+        for key, pt in (("start", start), ("end", end)):
+            for poly, name in zip(self.zoneset.polygons, self.zoneset.names, strict=True):
+                if point_in_polygon(pt[0], pt[1], poly):
+                    raise self.f.fail(f"path.{key}", f"lies inside the polygon no-fly zone {name} of zones_file {self.zones_file!r}")
+
+
 def load(path: Any) -> Scenario:
     """Read a scenario file (TOML); the format is in ``docs/scenario-files.md``.
 
@@ -478,12 +563,27 @@ def load(path: Any) -> Scenario:
     if not l_max > l_min:
         raise f.fail("limits.l_max", f"must be > l_min = {l_min:g}, got {l_max:g}")
 
+    zones = []
+    zl = doc.get("zones", [])
+    if not isinstance(zl, list):
+        raise f.fail("zones", f"must be an array of tables [[zones]], got {_tname(zl)}")
+    for i, z in enumerate(zl):
+        fld = f"zones[{i}]"
+        z = f.table(z, fld, "zone")
+        zones.append((f.number(z["x"], f"{fld}.x"), f.number(z["y"], f"{fld}.y"),
+                      f.number(z["r"], f"{fld}.r", lo=0, lo_open=True)))
+    # Geographic input (the optional geo extra): convert to the local frame, read GeoTIFF
+    # terrain and GeoJSON zones there.
+    geo = _GeoInput(f, doc, p, origin, units)
+    start, end, lower, upper, zones = geo.convert(start, end, lower, upper, zones)
+    origin = geo.origin
+
     te = doc["terrain"]
     if not isinstance(te, dict):
         raise f.fail("terrain", f"must be a table, got {_tname(te)}")
-    kind = f.string(te.get("type"), "terrain.type", ("peaks", "grid")) if "type" in te else None
+    kind = f.string(te.get("type"), "terrain.type", ("peaks", "grid", "geotiff")) if "type" in te else None
     if kind is None:
-        raise f.fail("terrain.type", "missing required key (\"peaks\" or \"grid\")")
+        raise f.fail("terrain.type", "missing required key (\"peaks\", \"grid\" or \"geotiff\")")
     f.table(te, "terrain", f"terrain.{kind}")
     if kind == "peaks":
         pk = te["peaks"]
@@ -497,18 +597,12 @@ def load(path: Any) -> Scenario:
                 lo_open = k in ("L1", "L2")
                 cols[k].append(f.number(row[k], f"{fld}.{k}", lo=0 if lo_open else None, lo_open=lo_open))
         ter: AnalyticTerrain | GridTerrain = analytic(**cols)
+    elif kind == "geotiff":
+        ter = geo.geotiff(te, lower, upper)
     else:
         ter = _read_grid(f, te, p, units)
+    zones = zones + geo.zone_circles()
 
-    zones = []
-    zl = doc.get("zones", [])
-    if not isinstance(zl, list):
-        raise f.fail("zones", f"must be an array of tables [[zones]], got {_tname(zl)}")
-    for i, z in enumerate(zl):
-        fld = f"zones[{i}]"
-        z = f.table(z, fld, "zone")
-        zones.append((f.number(z["x"], f"{fld}.x"), f.number(z["y"], f"{fld}.y"),
-                      f.number(z["r"], f"{fld}.r", lo=0, lo_open=True)))
 
     # Start and end: inside the box, outside every zone, start above the ground (the launch
     # point is exempt from h_min), end at least h_min above it.
@@ -520,6 +614,7 @@ def load(path: Any) -> Scenario:
             dist = math.hypot(pt[0] - zx, pt[1] - zy)
             if dist < zr:
                 raise f.fail(f"path.{key}", f"lies inside no-fly zone zones[{i}] (distance {dist:g} from its centre < radius {zr:g})")
+    geo.check_points(start, end)
     g_start = float(height(start[0], start[1], ter))
     g_end = float(height(end[0], end[1], ter))
     if start[2] < g_start:

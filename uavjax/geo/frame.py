@@ -88,7 +88,7 @@ class LocalFrame:
         """WGS84 ``(lat, lon, alt_m)`` -> local ``(..., 3)`` in ``units``."""
         lat = np.asarray(lat_deg, np.float64)
         lon = np.asarray(lon_deg, np.float64)
-        e, n = self._fwd.transform(lon, lat, errcheck=True)
+        e, n = _transform(self._fwd, lon, lat)
         up = np.broadcast_to(np.asarray(alt_m, np.float64) - self.origin[2], np.shape(e))
         return np.stack(np.broadcast_arrays(e, n, up), axis=-1) / self.scale
 
@@ -97,7 +97,7 @@ class LocalFrame:
         p = np.asarray(points, np.float64) * self.scale
         if p.shape[-1] != 3:
             raise ValueError(f"points must have shape (..., 3), got {p.shape}")
-        lon, lat = self._inv.transform(p[..., 0], p[..., 1], errcheck=True)
+        lon, lat = _transform(self._inv, p[..., 0], p[..., 1])
         lon = (np.asarray(lon) + 180.0) % 360.0 - 180.0
         return np.asarray(lat), lon, self.origin[2] + p[..., 2]
 
@@ -106,8 +106,22 @@ class LocalFrame:
         for geographic CRSs) -> local horizontal ``(x, y)`` in ``units``."""
         pyproj = require("pyproj", "coordinate conversion")
         t = pyproj.Transformer.from_crs(crs, self.crs, always_xy=True)
-        x, y = t.transform(np.asarray(xs, np.float64), np.asarray(ys, np.float64), errcheck=True)
+        x, y = _transform(t, np.asarray(xs, np.float64), np.asarray(ys, np.float64))
         return np.asarray(x) / self.scale, np.asarray(y) / self.scale
+
+
+def _transform(t: Any, a: Any, b: Any) -> tuple[np.ndarray, np.ndarray]:
+    """``t.transform(a, b)``; a point PROJ cannot convert is a :class:`GeoError`."""
+    import pyproj
+
+    try:
+        u, v = t.transform(a, b, errcheck=True)
+    except pyproj.exceptions.ProjError as e:
+        raise GeoError(f"PROJ cannot convert the coordinates ({e})") from None
+    u, v = np.asarray(u), np.asarray(v)
+    if not (np.isfinite(u).all() and np.isfinite(v).all()):
+        raise GeoError("PROJ cannot convert the coordinates (outside the projection's domain)")
+    return u, v
 
 
 @functools.lru_cache(maxsize=32)
