@@ -6,11 +6,15 @@ from __future__ import annotations
 import json
 import math
 import os
+from pathlib import Path
 
+import jsonschema
 import numpy as np
 import pyproj
 import pytest
 from helpers import clear_altitudes
+from pymavlink import mavwp
+from shapely.geometry import LineString, Point, shape
 
 from uavjax import export as E
 from uavjax import problem, scenarios
@@ -168,13 +172,32 @@ def test_geojson_read_back(tmp_path, sc3, good):
         area = 0.5 * np.sum(ring[:-1, 0] * ring[1:, 1] - ring[1:, 0] * ring[:-1, 1])
         assert area > 0
         loc = E.geodetic_to_local(ring[:, 1], ring[:, 0], np.zeros(len(ring)), ORIGIN)
-        np.testing.assert_allclose(np.hypot(loc[:, 0] - cx, loc[:, 1] - cy), r, rtol=1e-6)
+        # The 64-gon circumscribes the circle: vertices at r / cos(pi / 64).
+        np.testing.assert_allclose(np.hypot(loc[:, 0] - cx, loc[:, 1] - cy), r / np.cos(np.pi / 64), rtol=1e-6)
         assert f["properties"]["radius_m"] == pytest.approx(1000 * r)
+    # Read back by shapely: the path crosses no zone, and the zones hold their circles.
+    path = LineString(c[:, :2])
+    for f, (cx, cy), r in zip(feats[1:], np.asarray(sc3.zones_xy), np.asarray(sc3.zones_r), strict=True):
+        zone = shape(f["geometry"])
+        assert zone.is_valid and not path.intersects(zone)
+        lat, lon, _ = E.local_to_geodetic([[cx + r, cy, 0.0]], ORIGIN)
+        assert zone.contains(Point(lon[0], lat[0])) or zone.exterior.distance(Point(lon[0], lat[0])) < 1e-9
+    # The straight diagonal of the bad path does cross them: the check has teeth.
+    bad = LineString([c[0, :2], c[-1, :2]])
+    assert any(bad.intersects(shape(f["geometry"])) for f in feats[1:])
+
+
+SCHEMA = json.loads((Path(__file__).parent / "data" / "qgc_plan.schema.json").read_text())
 
 
 def test_plan_read_back(tmp_path, sc3, good):
     fn = E.export_plan(good, sc3, tmp_path / "p.plan", cruise_speed=22.0)
     doc = json.loads(open(fn).read())
+    jsonschema.validate(doc, SCHEMA)  # QGroundControl's documented plan format
+    broken = json.loads(json.dumps(doc))
+    del broken["mission"]["plannedHomePosition"]
+    with pytest.raises(jsonschema.ValidationError):
+        jsonschema.validate(broken, SCHEMA)
     assert (doc["fileType"], doc["version"], doc["groundStation"]) == ("Plan", 1, "QGroundControl")
     assert "uavjax_warning" not in doc
     m = doc["mission"]
@@ -221,6 +244,13 @@ def _parse_wpl(fn):
 def test_waypoints_read_back(tmp_path, sc3, good):
     written = E.export_waypoints(good, sc3, tmp_path / "p.waypoints")
     assert written == [os.fspath(tmp_path / "p.waypoints")]
+    # MAVLink's own loader (pymavlink's mavwp) reads every waypoint back.
+    loader = mavwp.MAVWPLoader()
+    assert loader.load(written[0]) == sc3.n_waypoints
+    for j in range(sc3.n_waypoints):
+        w = loader.wp(j)
+        assert (w.seq, w.frame, w.command, w.current, w.autocontinue) == (j, 0, 16, int(j == 0), 1)
+        np.testing.assert_allclose(E.geodetic_to_local(w.x, w.y, w.z, ORIGIN), good[j], atol=2e-5)
     rows = _parse_wpl(written[0])
     assert len(rows) == sc3.n_waypoints
     for j, r in enumerate(rows):

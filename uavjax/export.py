@@ -160,10 +160,23 @@ def _zones(scenario: Any) -> tuple[np.ndarray, np.ndarray]:
     return xy, r
 
 
+def _polygons(scenario: Any) -> list[np.ndarray]:
+    """The scenario's polygon zones as counter-clockwise local rings (none if it has none)."""
+    xy = getattr(scenario, "poly_xy", None)
+    if xy is None or np.asarray(xy).shape[0] == 0:
+        return []
+    from uavjax.polygons import unpack
+
+    return unpack(np.asarray(xy), np.asarray(scenario.poly_n))
+
+
 def _circle_ring(cx: float, cy: float, r: float, n: int) -> np.ndarray:
-    """Closed counter-clockwise ring of ``n`` vertices (``n + 1`` positions) in the plane."""
+    """Closed counter-clockwise ring of ``n`` vertices (``n + 1`` positions) in the plane,
+    circumscribing the circle (vertices at ``r / cos(pi / n)``): the polygon holds the whole
+    zone, so a reader that takes it for the zone errs on the safe side."""
     t = np.linspace(0.0, 2.0 * np.pi, n, endpoint=False)
-    ring = np.stack([cx + r * np.cos(t), cy + r * np.sin(t)], axis=-1)
+    rr = r / np.cos(np.pi / n)
+    ring = np.stack([cx + rr * np.cos(t), cy + rr * np.sin(t)], axis=-1)
     return np.concatenate([ring, ring[:1]], axis=0)
 
 
@@ -183,9 +196,10 @@ def export_geojson(
     """Write a GeoJSON (RFC 7946) FeatureCollection.
 
     Features: first the path as a ``LineString`` of ``[lon, lat, alt_m]`` positions in
-    waypoint order (start first), then each no-fly zone as a ``Polygon`` whose exterior ring
-    is the circle sampled at ``circle_vertices`` points in the local plane (counter-clockwise,
-    closed: ``circle_vertices + 1`` positions, ``[lon, lat]``). The path's properties carry
+    waypoint order (start first), then each no-fly circle as a ``Polygon`` whose exterior ring
+    is the ``circle_vertices``-gon circumscribing the circle in the local plane
+    (counter-clockwise, closed: ``circle_vertices + 1`` positions, ``[lon, lat]``), then each
+    polygon zone (its vertices, counter-clockwise, closed). The path's properties carry
     the scenario name, the origin, the units and, if given, ``warning`` and ``properties``.
 
     Returns the file name.
@@ -238,6 +252,19 @@ def export_geojson(
                 },
             }
         )
+    for i, ring in enumerate(_polygons(scenario)):
+        closed = np.concatenate([ring, ring[:1]], axis=0)
+        rlat, rlon, _ = local_to_geodetic(np.c_[closed, np.zeros(len(closed))], org, scenario.units)
+        features.append(
+            {
+                "type": "Feature",
+                "geometry": {
+                    "type": "Polygon",
+                    "coordinates": [[[float(a), float(b)] for a, b in zip(rlon, rlat, strict=True)]],
+                },
+                "properties": {"name": f"no-fly polygon {i}", "kind": "no-fly zone"},
+            }
+        )
     doc: dict[str, Any] = {"type": "FeatureCollection", "features": features}
     _atomic_write(filename, json.dumps(doc, indent=2) + "\n")
     return os.fspath(filename)
@@ -263,8 +290,9 @@ def export_plan(
       command 16 (``MAV_CMD_NAV_WAYPOINT``), frame 0 (``MAV_FRAME_GLOBAL``, AMSL), params
       ``[hold 0, acceptance radius, pass radius 0, yaw null, lat, lon, alt]``, ``AltitudeMode``
       2 (absolute), ``Altitude`` = alt, ``AMSLAltAboveTerrain`` null, ``doJumpId`` 1, 2, ...
-    * ``geoFence``: each no-fly zone as an exclusion circle (``inclusion: false``), centre
-      ``[lat, lon]``, radius in metres; no polygons.
+    * ``geoFence``: each no-fly circle as an exclusion circle (``inclusion: false``), centre
+      ``[lat, lon]``, radius in metres; each polygon zone as an exclusion polygon, its
+      vertices ``[lat, lon]`` clockwise (QGroundControl's winding), not closed.
     * ``rallyPoints``: none. No takeoff or landing item is added: the model's path begins and
       ends airborne, and how to get there is the operator's choice.
     * a forced export carries ``"uavjax_warning"`` at the top level (QGroundControl ignores
@@ -303,6 +331,17 @@ def export_plan(
                 "version": 1,
             }
         )
+    fence_polygons = []
+    for ring in _polygons(scenario):
+        plat, plon, _ = local_to_geodetic(np.c_[ring, np.zeros(len(ring))], org, scenario.units)
+        # QGroundControl's polygon fences list their vertices clockwise, not closed.
+        fence_polygons.append(
+            {
+                "inclusion": False,
+                "polygon": [[float(a), float(b)] for a, b in zip(plat[::-1], plon[::-1], strict=True)],
+                "version": 1,
+            }
+        )
     doc: dict[str, Any] = {
         "fileType": "Plan",
         "version": 1,
@@ -317,7 +356,7 @@ def export_plan(
             "plannedHomePosition": [float(lat[0]), float(lon[0]), float(alt[0])],
             "items": items,
         },
-        "geoFence": {"version": 2, "circles": circles, "polygons": []},
+        "geoFence": {"version": 2, "circles": circles, "polygons": fence_polygons},
         "rallyPoints": {"version": 2, "points": []},
     }
     if warning:
