@@ -271,6 +271,7 @@ def _parse_args(argv: list[str] | None) -> argparse.Namespace:
     p.add_argument("--export", default=None, help="comma list of geojson,plan,waypoints")
     p.add_argument("--pick", default="knee", help="which member to export: 'knee' or a front index (0 = lowest f1)")
     p.add_argument("--force", action="store_true", help="export even a path that certify rejects")
+    p.add_argument("--html", action="store_true", help="write an interactive 3-D view (needs the geo extra)")
     p.add_argument("--polish", action="store_true", help="refine the chosen path with optax")
     p.add_argument("--resume", default=None, metavar="DIR", help="continue an interrupted sweep from DIR")
     p.add_argument("--chunk", type=int, default=50, help="generations between checkpoints")
@@ -447,17 +448,35 @@ def _main(argv: list[str] | None) -> int:
         except uav_export.ExportRefused as e:
             atomic_write_json(os.path.join(out, "summary.json"), summary)
             raise UsageError(str(e)) from None
+        except ValueError as e:  # a geo package missing, or a place PROJ cannot convert
+            raise UsageError(f"--export: {e}") from None
         summary["exported"] = files
         print("  exported: " + ", ".join(files))
     atomic_write_json(os.path.join(out, "summary.json"), summary)
     if not args.no_plot:
         _plots(out, scen, result, info, m, chosen)
+    if args.html and chosen is not None:
+        print("  view: " + _html(out, f"{label}-{args.algorithm}", scen, result, info, m, chosen, chosen_note))
     # The sweep is complete and written: its checkpoint has served.
     ckpt = os.path.join(out, "checkpoint.npz")
     if os.path.exists(ckpt):
         os.unlink(ckpt)
     print(f"  wrote {out}/")
     return 0
+
+
+def _html(out, stem, scen, result, info, m, chosen, note) -> str:
+    """The interactive view of the chosen path and the median run's front."""
+    from uavjax import view3d
+    from uavjax.geo import GeoError
+
+    members = np.flatnonzero(info["front_mask"][m])
+    k = int(np.flatnonzero(members == note["member"])[0]) if note and note["member"] in members else None
+    try:
+        return view3d.write_html(os.path.join(out, f"{stem}.html"), scen, chosen,
+                                 objectives=result.objectives[m, members], chosen=k)
+    except GeoError as e:
+        raise UsageError(f"--html: {e}") from None
 
 
 def _reasons(cert, i: int) -> str:
