@@ -44,8 +44,9 @@ def test_paper_values():
 def test_scenario_is_a_pytree_of_data():
     s = scenarios.get("scenario2", "safe", literal_g3=True)
     leaves, tree = jax.tree_util.tree_flatten(s)
-    # terrain (5) + zones_xy, zones_r, start, end, lower, upper + 5 limits = 16 leaves.
-    assert len(leaves) == 16
+    # terrain (5) + zones_xy, zones_r, start, end, lower, upper + 5 limits + the polygon
+    # zones' poly_xy, poly_n, poly_rho (empty here) = 19 leaves.
+    assert len(leaves) == 19
     back = jax.tree_util.tree_unflatten(tree, leaves)
     assert scenarios.equal(back, s) and back.constraint_model == "safe" and back.literal_g3
     # Passing a scenario through jit as data: a changed radius changes the result without

@@ -4,7 +4,8 @@ Whatever model an optimiser used, a path handed to a user is judged here, on eve
 the continuous polyline, not at samples:
 
 * **No-fly zones**: the closest approach of each horizontal segment to each zone's centre,
-  in closed form.
+  in closed form; each polygon zone exactly (orientation tests for edge crossings,
+  point-in-polygon for the ends, touching counts: :func:`uavjax.polygons.exact_segments`).
 * **Terrain**: on a grid, exactly: every segment is cut where it crosses a grid line; inside
   one bilinear cell the ground along a straight line is a quadratic in the segment
   parameter, so the lowest clearance of each piece lies at one of its ends or at the vertex.
@@ -54,7 +55,9 @@ class Certificate(NamedTuple):
         single checks.
       nofly_margin: min over segments and zones of (closest approach of the horizontal
         segment to the zone's centre) - radius; ``inf`` without zones.
-      nofly_segment, nofly_zone: where that minimum lies (-1 without zones).
+      nofly_segment, nofly_zone: where that minimum lies (-1 without zones). Polygon zones
+        count too, numbered after the circles: for them the margin is the exact distance
+        of the segment to the polygon, or minus its depth inside where it enters.
       clearance_margin: a proven lower bound of ``min over the path of (pz - h) - required``
         (required = 0 on the launch leg before the first free waypoint, ``h_min`` from it
         on), exact on a grid, within ``tolerance`` of the true minimum on the analytic map;
@@ -72,6 +75,7 @@ class Certificate(NamedTuple):
         start and end (the larger of the two).
       limits: the limits checked (``theta_max_deg``, ``alpha_max_deg``, ``h_min``, ``l_min``,
         ``l_max`` (``inf`` unless the safe model), ``zones`` ``((x, y, r), ...)``,
+        ``polygons`` (each ring's vertices),
         ``tolerance``, ``units``).
       method: how the terrain was proven (``"grid: exact ..."`` or ``"analytic: ..."``).
     """
@@ -120,7 +124,14 @@ class Certificate(NamedTuple):
         if not v["endpoints_ok"]:
             out.append(f"endpoints: the path's start or end lies {float(v['endpoints_error']):.4g} "
                        f"{u} from the scenario's")
-        if not v["nofly_ok"]:
+        if not v["nofly_ok"] and int(v["nofly_zone"]) >= len(lim["zones"]):
+            k = int(v["nofly_zone"]) - len(lim["zones"])
+            s = int(v["nofly_segment"])
+            out.append(
+                f"no-fly polygon {k} ({len(lim['polygons'][k])} vertices): segment {s} "
+                f"(waypoints {s}->{s + 1}) enters it, {-float(v['nofly_margin']):.4g} {u} deep"
+            )
+        elif not v["nofly_ok"]:
             z = int(v["nofly_zone"])
             zx, zy, zr = lim["zones"][z]
             s = int(v["nofly_segment"])
@@ -365,6 +376,25 @@ def _nofly(p: np.ndarray, zones_xy: np.ndarray, zones_r: np.ndarray, tol: float)
     return margin, seg, zone, margin >= -tol
 
 
+def _with_polygons(p64, scenario, n_circles, margin, seg, zone, ok):
+    """Fold the exact polygon check into the circles' no-fly results (polygon ``k`` is zone
+    ``n_circles + k``); the smaller margin names where the no-fly check is worst."""
+    from uavjax.polygons import certify_terms
+
+    p_ok, p_margin, p_seg, p_poly = certify_terms(p64, scenario)
+    worse = p_margin < margin
+    return (np.where(worse, p_margin, margin), np.where(worse, p_seg, seg),
+            np.where(worse, n_circles + p_poly, zone), ok & p_ok)
+
+
+def _polygon_limits(scenario) -> tuple:
+    from uavjax.polygons import n_polygons, unpack
+
+    if n_polygons(scenario) == 0:
+        return ()
+    return tuple(tuple(map(tuple, r.tolist())) for r in unpack(np.asarray(scenario.poly_xy), np.asarray(scenario.poly_n)))
+
+
 def _scale(scenario: Scenario, p: np.ndarray) -> float:
     """The height scale of the rounding tolerance: the largest altitude involved plus h_min."""
     zs = [np.abs(np.asarray(scenario.upper, np.float64)[2]), np.abs(np.asarray(scenario.lower, np.float64)[2])]
@@ -405,6 +435,9 @@ def certify(paths: Any, scenario: Scenario, tolerance: float | None = None) -> C
     l_max = sc["l_max"] if scenario.constraint_model == "safe" else math.inf
 
     nofly_margin, nofly_segment, nofly_zone, nofly_ok = _nofly(p64, zones_xy, zones_r, tol)
+    # Polygon zones (uavjax.polygons, exact float64), numbered after the circles.
+    nofly_margin, nofly_segment, nofly_zone, nofly_ok = _with_polygons(
+        p64, scenario, zones_r.size, nofly_margin, nofly_segment, nofly_zone, nofly_ok)
     ter, unfinished, method = _terrain(p64, scenario, sc["h_min"], tol)
     clearance_ok = (ter.margin >= -tol) & ~unfinished
     geo = _geometry(p64, scenario, sc, l_max, tol)
@@ -438,6 +471,7 @@ def certify(paths: Any, scenario: Scenario, tolerance: float | None = None) -> C
             "l_min": sc["l_min"], "l_max": l_max,
             "zones": tuple((float(x), float(y), float(r))
                            for (x, y), r in zip(zones_xy, zones_r, strict=True)),
+            "polygons": _polygon_limits(scenario),
             "tolerance": tol, "units": scenario.units,
         },
         method=method,

@@ -11,8 +11,9 @@ wants it, and the exact check uses the counts).
 Violation measure (the model). For segment ``s`` and polygon ``p``:
 
 * ``X_sp``: the horizontal segment meets the polygon (an end inside, or it crosses an edge),
-  or passes within ``delta`` of its boundary (``delta`` covers float32 rounding, so that the
-  model's "no intersection" implies the exact float64 check's);
+  or passes within ``delta`` of its boundary (``delta = FLOAT_MARGIN max(1, |box|)``, as the
+  circles' radius allowance, covers float32 rounding, so that the model's "no intersection"
+  implies the exact float64 check's);
 * ``D_sp``: the segment's depth, the largest distance to the boundary among the segment's
   ``N_D + 1`` evenly spaced points that lie inside (0 if none does);
 * ``c_sp = X_sp (eps + (1 - eps) min(1, D_sp / rho_p))``, ``eps = 0.05``.
@@ -81,7 +82,7 @@ def pack(polys: Sequence[np.ndarray], v_min: int = 0) -> tuple[np.ndarray, np.nd
 def unpack(xy: np.ndarray, n: np.ndarray) -> list[np.ndarray]:
     """The inverse of :func:`pack`: ragged float64 rings."""
     xy = np.asarray(xy, np.float64)
-    return [xy[i, : int(k)] for i, k in enumerate(np.asarray(n).reshape(-1))]
+    return [xy[i, : int(round(float(k)))] for i, k in enumerate(np.asarray(n).reshape(-1))]
 
 
 def vertex_mask(n: jax.Array, V: int) -> jax.Array:
@@ -271,3 +272,68 @@ def exact_segments(p: np.ndarray, q: np.ndarray, poly: np.ndarray, n_depth: int 
     pts = p[..., None, :] + t[:, None] * (q - p)[..., None, :]
     dep = np.where(_np_inside(pts, poly), _np_point_edge(pts[..., None, :], a, b).min(-1), 0.0).max(-1)
     return meets, np.where(meets, -dep, gap)
+
+
+# ----------------------------------------------------------------------------- scenario hooks
+#
+# The model (uavjax.problem) calls these with a Scenario carrying ``poly_xy (P, V, 2)``,
+# ``poly_n (P,)`` and ``poly_rho (P,)``; with ``P = 0`` each returns its input unchanged, so
+# scenarios without polygons compile exactly the code they did before.
+
+
+def n_polygons(scenario) -> int:
+    xy = getattr(scenario, "poly_xy", None)
+    return 0 if xy is None else int(xy.shape[0])
+
+
+def contact_tolerance(scenario) -> jax.Array:
+    """``delta = FLOAT_MARGIN max(1, |box|)``, the allowance the circles get too: a float32
+    segment-polygon distance is within a few float32 ulps (1.2e-7 relative) of the exact
+    one, far less than ``delta``, so a model distance ``>= delta`` means the exact float64
+    check finds no contact either."""
+    from uavjax.terrain_bounds import FLOAT_MARGIN
+
+    lo = jnp.abs(jnp.asarray(scenario.lower, jnp.float32)[:2])
+    hi = jnp.abs(jnp.asarray(scenario.upper, jnp.float32)[:2])
+    return FLOAT_MARGIN * jnp.maximum(jnp.max(jnp.maximum(lo, hi)), 1.0)
+
+
+def with_segment_terms(values: jax.Array, violated: jax.Array, paths: jax.Array, scenario):
+    """Append the polygon columns to the safe model's per-(segment, zone) no-fly terms
+    ``values, violated (..., S, Z)`` -> ``(..., S, Z + P)``."""
+    if n_polygons(scenario) == 0:
+        return values, violated
+    c, contact = segment_violation(paths[..., :2], scenario.poly_xy, scenario.poly_rho,
+                                   contact_tolerance(scenario))
+    return (jnp.concatenate([values, c.astype(values.dtype)], -1),
+            jnp.concatenate([violated, contact], -1))
+
+
+def add_sample_terms(total: jax.Array, count: jax.Array, q: jax.Array, scenario):
+    """Add the polygon terms of the paper model's samples ``q (..., S, n, 3)`` to its
+    per-segment running ``total`` and ``count`` of (sample, zone) violations."""
+    if n_polygons(scenario) == 0:
+        return total, count
+    v, ins = sample_violation(q[..., :2], scenario.poly_xy, scenario.poly_rho)  # (..., S, n, P)
+    return (total + jnp.sum(v, axis=(-2, -1)).astype(total.dtype),
+            count + jnp.sum(ins, axis=(-2, -1)).astype(count.dtype))
+
+
+def certify_terms(p64: np.ndarray, scenario) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """Exact float64 check of paths ``(B, N_w, 3)`` against every polygon zone.
+
+    Returns ``(ok (B,), margin (B,), segment (B,), polygon (B,))``: no segment meets any
+    polygon; the smallest margin of :func:`exact_segments` (its distance, or minus its
+    depth) and where it lies (``inf`` and -1 without polygons)."""
+    B = p64.shape[0]
+    if n_polygons(scenario) == 0:
+        return np.ones(B, bool), np.full(B, np.inf), np.full(B, -1), np.full(B, -1)
+    rings = unpack(np.asarray(scenario.poly_xy), np.asarray(scenario.poly_n))
+    a, b = p64[:, :-1, :2], p64[:, 1:, :2]
+    meets, margin = zip(*(exact_segments(a, b, r) for r in rings), strict=True)
+    meets = np.stack(meets, -1)  # (B, S, P)
+    margin = np.stack(margin, -1)
+    flat = margin.reshape(B, -1)
+    k = np.argmin(flat, axis=-1)
+    seg, poly = np.divmod(k, len(rings))
+    return ~meets.reshape(B, -1).any(-1), flat[np.arange(B), k], seg, poly

@@ -22,6 +22,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
+from uavjax import polygons
 from uavjax.certify import Certificate, certify
 from uavjax.scenarios import Scenario
 from uavjax.terrain import height
@@ -249,7 +250,9 @@ def _safe_nofly(p, d, scenario: Scenario):
     t = jnp.clip(_div(jnp.sum(ac * ab, axis=-1), hlen[..., None] ** 2), 0.0, 1.0)
     dist = _norm(ac - t[..., None] * ab)  # (..., S, Z)
     inside = dist < r_eff
-    return _mean_of_violations(1.0 - _div(dist, r_eff), inside, axes=(-1,))
+    # Polygon zones join the circles as more columns (uavjax.polygons; none: unchanged).
+    values, inside = polygons.with_segment_terms(1.0 - _div(dist, r_eff), inside, p, scenario)
+    return _mean_of_violations(values, inside, axes=(-1,))
 
 
 def _paper_nofly(q, scenario: Scenario):
@@ -271,6 +274,7 @@ def _paper_nofly(q, scenario: Scenario):
         value = 1.0 - _div(pt, r[i])
         total = total + jnp.sum(jnp.where(inside, value, 0.0), axis=-1)
         count = count + jnp.sum(inside, axis=-1).astype(f32)
+    total, count = polygons.add_sample_terms(total, count, q, scenario)
     return _div(total, count)
 
 

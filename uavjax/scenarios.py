@@ -62,6 +62,9 @@ class Scenario:
         ``Z_max``.
       h_min: terrain clearance; theta_max: turn limit; alpha_max: climb limit (both RADIANS);
       l_min, l_max: segment length limits (``l_max`` only in the ``safe`` model).
+      poly_xy, poly_n, poly_rho: polygon no-fly zones (:mod:`uavjax.polygons`): vertices
+        ``(P, V, 2)`` counter-clockwise, padded with each ring's vertex 0, their counts
+        ``(P,)`` (float32 like every leaf) and depth scales ``(P,)``; ``P = 0`` by default.
 
     Static fields:
       name; n_waypoints ``N_w`` (start and end included); n_samples ``N_m`` (paper model,
@@ -92,6 +95,11 @@ class Scenario:
     n_samples_safe: int = _static(20)
     origin: tuple | None = _static(None)
     units: str = _static("km")
+    # Polygon no-fly zones (uavjax.polygons): vertices (P, V, 2) padded with each ring's
+    # vertex 0, vertex counts (P,), depth scales (P,). Data leaves; none by default.
+    poly_xy: Any = dataclasses.field(default_factory=lambda: np.zeros((0, 8, 2), np.float32))
+    poly_n: Any = dataclasses.field(default_factory=lambda: np.zeros((0,), np.float32))
+    poly_rho: Any = dataclasses.field(default_factory=lambda: np.zeros((0,), np.float32))
 
     @property
     def n_free(self) -> int:
@@ -150,10 +158,12 @@ def make(
     literal_g3: bool = False,
     origin: tuple | None = None,
     units: str = "km",
+    polygons: Any = (),
 ) -> Scenario:
     """Build a :class:`Scenario` from plain numbers (angles in DEGREES, zones as
-    ``[(x, y, r), ...]``). Every array is cast to float32 the same way, so a built-in and a
-    file describing it give bit-equal scenarios."""
+    ``[(x, y, r), ...]``, polygon zones as counter-clockwise rings ``[(n_i, 2), ...]``).
+    Every array is cast to float32 the same way, so a built-in and a file describing it give
+    bit-equal scenarios."""
     if constraint_model not in CONSTRAINT_MODELS:
         raise ValueError(f"constraint_model must be one of {CONSTRAINT_MODELS}, got {constraint_model!r}")
     z = np.asarray(zones, dtype=np.float64).reshape(-1, 3)
@@ -178,7 +188,17 @@ def make(
         n_samples_safe=int(n_samples_safe),
         origin=None if origin is None else tuple(origin),
         units=str(units),
+        **_poly_fields(polygons),
     )
+
+
+def _poly_fields(polygons: Any) -> dict:
+    if polygons is None or len(polygons) == 0:
+        return {}
+    from uavjax.polygons import pack
+
+    xy, n, rho = pack(polygons)
+    return {"poly_xy": jnp.asarray(xy), "poly_n": jnp.asarray(n, jnp.float32), "poly_rho": jnp.asarray(rho)}
 
 
 # Table 1 as reconstructed in the notes (rows 1-4 lost L2 in extraction: L2 = L1 there).
@@ -632,4 +652,5 @@ def load(path: Any) -> Scenario:
         h_min=h_min, theta_max_deg=theta, alpha_max_deg=alpha, l_min=l_min, l_max=l_max,
         n_waypoints=n_w, n_samples=n_m, n_samples_safe=n_s, constraint_model=model,
         literal_g3=literal, origin=origin, units=units,
+        polygons=geo.zoneset.polygons if geo.zoneset is not None else (),
     )

@@ -42,6 +42,7 @@ from typing import NamedTuple
 import jax
 import jax.numpy as jnp
 
+from uavjax.algorithms import polygon_variation
 from uavjax.engine import operators
 from uavjax.engine.core import Population
 from uavjax.paths import to_decisions, to_path
@@ -313,6 +314,7 @@ def mutation_step(
     span = scenario.upper[:2] - scenario.lower[:2]
     gauss = x + params.sigma_terrain * span * jax.random.normal(k19, (n, 2))  # Formula 19
     circle = _zone_point(k18, x, scenario, params.theta_scale, params.zone_margin)  # Formula 18
+    circle = polygon_variation.zone_point(jax.random.fold_in(k18, 1), x, circle, scenario, params.zone_margin)
 
     rule = jnp.where(nofly, RULE_NOFLY, jnp.where(terrain, RULE_TERRAIN, RULE_LINE))
     rule = jnp.where((nofly | terrain) & from_member, RULE_MEMBER, rule)
@@ -341,7 +343,7 @@ def mutation_step(
 
     # Backup arrays (Algorithm 3 lines 15, 22-23): only a new waypoint that itself satisfies
     # the constraint joins (the text: "we add new individuals that satisfy the constraints").
-    ok5 = _outside_zones(new_xy, scenario)
+    ok5 = _outside_zones(new_xy, scenario) & polygon_variation.outside_polygons(new_xy, scenario)
     ok3 = z >= ground + scenario.h_min - 1e-5 * jnp.maximum(1.0, jnp.abs(ground))
     q5b = q5b.at[rows, j].set(q5b[rows, j] | (nofly & ok5))
     q3b = q3b.at[rows, j].set(q3b[rows, j] | (terrain & ok3))
