@@ -35,6 +35,9 @@ def make(model="safe", circles=(), polys=(L_SHAPE, TRIANGLE)):
 
 
 _ev = jax.jit(problem.evaluate)
+_step = jax.jit(UV.mutation_step, static_argnames=("params",))
+_zone_point = jax.jit(PV.zone_point)
+_outside = jax.jit(PV.outside_polygons)
 
 
 def random_paths(sc, rng, n):
@@ -127,15 +130,15 @@ def test_mutation_points_on_the_polygon_boundary():
     rng = np.random.default_rng(1)
     inside_l = np.c_[rng.uniform(4.2, 5.8, 50), rng.uniform(2.2, 7.8, 50)].astype(np.float32)
     circle = jnp.zeros_like(inside_l)  # no circles: the circle point must never be chosen
-    xp = np.asarray(PV.zone_point(jax.random.key(0), inside_l, circle, sc))
+    xp = np.asarray(_zone_point(jax.random.key(0), inside_l, circle, sc))
     ring = Polygon(L_SHAPE).exterior
     assert max(ring.distance(Point(x)) for x in xp) < 1e-4
-    assert not np.asarray(PV.outside_polygons(inside_l, sc)).any()
-    assert np.asarray(PV.outside_polygons(np.array([[9.0, 9.0]], np.float32), sc)).all()
+    assert not np.asarray(_outside(inside_l, sc)).any()
+    assert np.asarray(_outside(np.array([[9.0, 9.0]], np.float32), sc)).all()
     # With a circle the waypoint is deeper in, the circle's point is kept.
     sc2 = make(circles=[(5.0, 5.0, 3.0)], polys=(L_SHAPE,))
     w = np.array([[5.0, 5.0]], np.float32)  # the circle's centre (ratio 0), inside the L too
-    assert np.array_equal(np.asarray(PV.zone_point(jax.random.key(0), w, jnp.ones((1, 2)), sc2)), [[1.0, 1.0]])
+    assert np.array_equal(np.asarray(_zone_point(jax.random.key(0), w, jnp.ones((1, 2)), sc2)), [[1.0, 1.0]])
 
 
 def test_mutation_step_uses_the_polygon_rule():
@@ -146,7 +149,7 @@ def test_mutation_step_uses_the_polygon_rule():
     paths[:, 1:-1, :2] += rng.normal(0, 0.2, (n, n_w - 2, 2)).astype(np.float32)
     none = jnp.zeros((n, n_w), bool)
     params = UV.DEFAULT_PARAMS._replace(F=0.0)  # x' = x_p: the new waypoint is the preference point
-    out, _, q5b, info = UV.mutation_step(jax.random.key(3), jnp.asarray(paths), jnp.asarray(paths),
+    out, _, q5b, info = _step(jax.random.key(3), jnp.asarray(paths), jnp.asarray(paths),
                                          none, none, none, none, jnp.asarray(False), sc, params)
     rule = np.asarray(info["rule"])
     assert np.all(rule == UV.RULE_NOFLY)
