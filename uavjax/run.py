@@ -192,7 +192,7 @@ def analyse(result, problem) -> dict[str, Any]:
     # One exact check of every final member; the knees' certificates are read out of it.
     cert_all = uav_problem.certify(jnp.asarray(all_paths), problem.scenario)
     cert = cert_all._replace(**{k: np.asarray(getattr(cert_all, k))[at_knee]
-                                for k in cert_all._fields if k != "limits"})
+                                for k in cert_all._fields if k not in ("limits", "method")})
     certified = np.asarray(cert.certified) & feasible
     knee_f = result.objectives[at_knee]
     order = np.argsort(hv, kind="stable")
