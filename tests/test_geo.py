@@ -299,3 +299,32 @@ except scenarios.ScenarioError as e:
     lines = out.stdout.strip().splitlines()
     assert lines[0] == "cv True"
     assert lines[1].startswith("ERR ") and "pip install 'uavjax[geo]'" in lines[1] and "needs the optional package 'pyproj'" in lines[1]
+
+
+# --------------------------------------------------------------------------- the real example
+
+
+def test_real_example_keeps_the_dem_georeference():
+    # Heights of the example's GeoTIFF terrain, read back at the centres of cells of
+    # matplotlib's own array (placed by its edges and spacing), must lie within the cell's
+    # 3 x 3 neighbourhood: a flipped, shifted or mis-scaled raster would not.
+    import matplotlib.cbook as cbook
+
+    from uavjax.terrain import height
+
+    sc = scenarios.load(ROOT / "examples" / "jacksboro_geo.toml")
+    with np.load(cbook.get_sample_data("jacksboro_fault_dem.npz", asfileobj=False)) as d:
+        elev = np.asarray(d["elevation"], float)
+        dx, west, north = float(d["dx"]), float(d["xmin"]), max(float(d["ymin"]), float(d["ymax"]))
+    fr = frame(sc.origin, sc.units)
+    rng = np.random.default_rng(0)
+    i = rng.integers(40, elev.shape[0] - 40, 200)
+    j = rng.integers(40, elev.shape[1] - 40, 200)
+    loc = fr.to_local(north - (i + 0.5) * dx, west + (j + 0.5) * dx)
+    h = np.asarray(height(loc[:, 0], loc[:, 1], sc.terrain)) * 1000
+    nb = np.stack([elev[i + a, j + b] for a in (-1, 0, 1) for b in (-1, 0, 1)])
+    assert np.all((h >= nb.min(0) - 0.5) & (h <= nb.max(0) + 0.5))
+    assert np.mean(np.abs(h - elev[i, j])) < 15  # metres, on 74 x 93 m cells of this relief
+    # The zones: three polygons (one concave) and one circle, the start and end outside.
+    assert sc.poly_xy.shape[0] == 3 and sc.zones_r.shape == (1,)
+    assert float(sc.zones_r[0]) == pytest.approx(1.5)

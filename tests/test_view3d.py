@@ -61,7 +61,7 @@ def test_html_is_self_contained(page):
     text = html.read_text(encoding="utf-8")
     assert len(text) > 3_000_000 and "plotly.js v" in text  # the library is in the file
     assert not re.search(r"<script[^>]+src=\"https?:", text)  # nothing fetched
-    assert "chosen path" in text and "no-fly zone 0" in text
+    assert "chosen path" in text and "no-fly zone 0" in text and "no-fly polygon 2" in text
 
 
 def test_page_draws_in_chromium_without_errors(page):
