@@ -178,3 +178,14 @@ def test_polygon_exports_read_back(tmp_path):
     assert not any(path.intersects(z) for z in zones)
     straight = LineString([path.coords[0], path.coords[-1]])
     assert any(straight.intersects(z) for z in zones)
+
+
+def test_top_view_draws_the_polygons():
+    from matplotlib.patches import Polygon as MplPolygon
+
+    from uavjax import plot
+
+    fig = plot.plot_top(make(polys=(L_SHAPE, TRIANGLE)), None)
+    drawn = [p for p in fig.axes[0].patches if isinstance(p, MplPolygon)]
+    assert len(drawn) == 4  # fill and hatched outline of each
+    np.testing.assert_allclose(drawn[0].get_xy()[:6], L_SHAPE, atol=1e-6)

@@ -23,6 +23,7 @@ import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 from matplotlib.colors import LightSource  # noqa: E402
 from matplotlib.patches import Circle, Patch  # noqa: E402
+from matplotlib.patches import Polygon as MplPolygon  # noqa: E402
 
 from uavjax.terrain import height  # noqa: E402
 
@@ -163,7 +164,14 @@ def plot_top(
         ax.add_patch(Circle((cx, cy), r, facecolor=_ZONE_COLOUR, alpha=0.28, edgecolor="none"))
         ax.add_patch(Circle((cx, cy), r, facecolor="none", edgecolor=_ZONE_COLOUR, hatch="///",
                             linewidth=1.4))
-    if len(rr):
+    from uavjax.export import _polygons  # polygon zones, as the exports read them
+
+    rings = _polygons(scenario)
+    for ring in rings:
+        ax.add_patch(MplPolygon(ring, closed=True, facecolor=_ZONE_COLOUR, alpha=0.28, edgecolor="none"))
+        ax.add_patch(MplPolygon(ring, closed=True, facecolor="none", edgecolor=_ZONE_COLOUR,
+                                hatch="///", linewidth=1.4))
+    if len(rr) or rings:
         handles.append(Patch(facecolor=_ZONE_COLOUR, alpha=0.4, edgecolor=_ZONE_COLOUR,
                              hatch="///", label="no-fly zone"))
     if paths is not None:
