@@ -71,7 +71,7 @@ def read_geotiff(
     """
     rasterio = require("rasterio", "terrain.type = \"geotiff\"")
     warp = require("rasterio.warp", "terrain.type = \"geotiff\"")
-    from rasterio.windows import Window, from_bounds
+    from affine import Affine
 
     try:
         src = rasterio.open(path)
@@ -86,36 +86,14 @@ def read_geotiff(
             raise fail("terrain.file", f"GeoTIFF {str(path)!r} band 1 has vertical units {unit!r}; "
                        f"expected one of {sorted(k for k in VERTICAL_UNITS if k)}")
         to_units = VERTICAL_UNITS[unit] / frame.scale
-        lo = np.asarray(lower, np.float64)[:2]
-        hi = np.asarray(upper, np.float64)[:2]
-        cx, cy = (lo + hi) / 2
-        res = resolution if resolution else _source_pixel_m(src, frame, cx, cy) / frame.scale
-        pad = 0.02 * float(np.max(hi - lo)) + 2 * res if margin is None else margin
-        x0 = math.floor((lo[0] - pad) / res) * res
-        y0 = math.floor((lo[1] - pad) / res) * res
-        nx = math.ceil((hi[0] + pad - x0) / res) + 1
-        ny = math.ceil((hi[1] + pad - y0) / res) + 1
+        x0, y0, nx, ny, res = _target_grid(src, frame, lower, upper, resolution, margin)
         m = frame.scale
         left, bottom = x0 * m, y0 * m
         right, top = (x0 + (nx - 1) * res) * m, (y0 + (ny - 1) * res) * m
-        sb = warp.transform_bounds(frame.crs, src.crs, left, bottom, right, top, densify_pts=64)
-        rb = src.bounds
-        if sb[0] < rb.left or sb[2] > rb.right or sb[1] < rb.bottom or sb[3] > rb.top:
-            raise fail("bounds", f"the mission box (with its margin) covers {_fmt(sb)} in the GeoTIFF's "
-                       f"CRS, outside the raster {str(path)!r}, which covers {_fmt(tuple(rb))}")
-        win = from_bounds(*sb, transform=src.transform)
-        c0, r0 = max(0, math.floor(win.col_off) - 2), max(0, math.floor(win.row_off) - 2)
-        c1 = min(src.width, math.ceil(win.col_off + win.width) + 2)
-        r1 = min(src.height, math.ceil(win.row_off + win.height) + 2)
-        win = Window(c0, r0, c1 - c0, r1 - r0)
-        band = src.read(1, window=win, masked=True).astype(np.float64)
-        wt = src.window_transform(win)
-        data = band.filled(np.nan)
+        data, wt = _read_window(src, frame, (left, bottom, right, top), path, fail)
         if nodata != "error":
             data = np.where(np.isnan(data), float(nodata), data)
         dst = np.full((ny, nx), np.nan)
-        from affine import Affine
-
         dt = Affine(res * m, 0.0, left - res * m / 2, 0.0, -res * m, top + res * m / 2)
         warp.reproject(data, dst, src_transform=wt, src_crs=src.crs, src_nodata=np.nan,
                        dst_transform=dt, dst_crs=frame.crs, dst_nodata=np.nan,
@@ -131,6 +109,42 @@ def read_geotiff(
                    f"mission box, the first near local ({xs[i]:.6g}, {ys[j]:.6g}), lat {float(lat):.6f}, "
                    f"lon {float(lon):.6f}; give terrain.nodata = <fill height> to fill them")
     return grid(xs, ys, z)
+
+
+def _target_grid(src: Any, frame: LocalFrame, lower: Any, upper: Any, resolution, margin):
+    """The local grid covering the box plus its margin: ``(x0, y0, nx, ny, spacing)``, nodes
+    on multiples of the spacing (so two boxes share nodes)."""
+    lo = np.asarray(lower, np.float64)[:2]
+    hi = np.asarray(upper, np.float64)[:2]
+    cx, cy = (lo + hi) / 2
+    res = resolution if resolution else _source_pixel_m(src, frame, cx, cy) / frame.scale
+    pad = 0.02 * float(np.max(hi - lo)) + 2 * res if margin is None else margin
+    x0 = math.floor((lo[0] - pad) / res) * res
+    y0 = math.floor((lo[1] - pad) / res) * res
+    nx = math.ceil((hi[0] + pad - x0) / res) + 1
+    ny = math.ceil((hi[1] + pad - y0) / res) + 1
+    return x0, y0, nx, ny, res
+
+
+def _read_window(src: Any, frame: LocalFrame, box_m: tuple, path: Any, fail) -> tuple:
+    """Band 1 over the window of the file that covers ``box_m`` (local metres, left bottom
+    right top) plus two cells, nodata as NaN, and the window's transform. A box reaching
+    beyond the raster is an error."""
+    warp = require("rasterio.warp", "terrain.type = \"geotiff\"")
+    from rasterio.windows import Window, from_bounds
+
+    sb = warp.transform_bounds(frame.crs, src.crs, *box_m, densify_pts=64)
+    rb = src.bounds
+    if sb[0] < rb.left or sb[2] > rb.right or sb[1] < rb.bottom or sb[3] > rb.top:
+        raise fail("bounds", f"the mission box (with its margin) covers {_fmt(sb)} in the GeoTIFF's "
+                   f"CRS, outside the raster {str(path)!r}, which covers {_fmt(tuple(rb))}")
+    win = from_bounds(*sb, transform=src.transform)
+    c0, r0 = max(0, math.floor(win.col_off) - 2), max(0, math.floor(win.row_off) - 2)
+    c1 = min(src.width, math.ceil(win.col_off + win.width) + 2)
+    r1 = min(src.height, math.ceil(win.row_off + win.height) + 2)
+    win = Window(c0, r0, c1 - c0, r1 - r0)
+    band = src.read(1, window=win, masked=True).astype(np.float64)
+    return band.filled(np.nan), src.window_transform(win)
 
 
 def _fmt(b: tuple) -> str:
