@@ -32,12 +32,12 @@ SWEEP_FLAGS = ("scenario", "algorithm", "runs", "generations", "pop_size", "seed
                "local_rate")
 _MODEL_FLAGS = ("model", "paper_model", "safe")
 #: Flags that only change what is done with the finished sweep: on ``--resume`` they apply.
-RESUME_FLAGS = ("export", "pick", "force", "polish", "no_plot", "quiet", "chunk")
+RESUME_FLAGS = ("export", "pick", "force", "polish", "no_plot", "quiet", "chunk", "html")
 _FLAG = {"runs": "--runs", "pop_size": "--pop-size", "generations": "--generations",
          "seed": "--seed", "chunk": "--chunk", "model": "--model", "scenario": "SCENARIO",
          "algorithm": "--algorithm", "literal_g3": "--literal-g3", "local_rate": "--local-rate",
          "export": "--export", "pick": "--pick", "force": "--force", "polish": "--polish",
-         "no_plot": "--no-plot", "quiet": "--quiet"}
+         "no_plot": "--no-plot", "quiet": "--quiet", "html": "--html"}
 #: Algorithms that use the paper's preference-point mutation (and so take --local-rate).
 _LOCAL_RATE_ALGORITHMS = ("ansga3-pps", "ansga3-pm", "nsga2-pm", "ms-pm", "ansga3-pps-de",
                           "ansga3-pps-knee")
@@ -117,6 +117,8 @@ def build_parser() -> argparse.ArgumentParser:
                    help="with no certified member, use the feasible front instead, and export even "
                         "a path that certify rejects (each file then carries a warning)")
     p.add_argument("--polish", action="store_true", help="refine the chosen path with optax")
+    p.add_argument("--html", action="store_true",
+                   help="write an interactive 3-D view of the chosen path (needs the geo extra)")
     p.add_argument("--resume", default=None, metavar="DIR", help=_RESUME_HELP)
     p.add_argument("--chunk", type=_int, default=50, help="generations between checkpoints")
     p.add_argument("--local-rate", type=_float, default=None,
@@ -169,6 +171,13 @@ def _check_flags(args: argparse.Namespace) -> list[str]:
     bad = [s for s in formats if s not in FORMATS]
     if bad or (args.export is not None and not formats):
         raise UsageError(f"--export: unknown format {_cut(repr(bad[0] if bad else args.export))}; valid: {', '.join(FORMATS)}")
+    if args.html:  # checked before any work: a missing package must not cost a finished run
+        from uavjax.geo import GeoError, require
+
+        try:
+            require("plotly", "--html")
+        except GeoError as e:
+            raise UsageError(str(e)) from None
     if args.algorithm not in algorithms_list():
         raise UsageError(f"--algorithm: unknown algorithm {_cut(repr(args.algorithm))}; valid: {', '.join(algorithms_list())}")
     return formats
@@ -345,6 +354,9 @@ def _run(args, scen, folder: RunFolder, formats: list[str], argv: list[str]) -> 
     atomic_write_json(os.path.join(folder.partial, "summary.json"), summary)
     if not args.no_plot:
         _plots(folder.partial, scen, result, info, chosen)
+    if args.html and chosen is not None:
+        print("  view: " + os.path.join(folder.out, os.path.basename(
+            _html(folder.partial, f"{label}-{args.algorithm}", scen, result, info, chosen, note))))
     folder.finish()
     print(f"  wrote {folder.out}/")
     return 0
@@ -456,9 +468,28 @@ def _export(args, scen, folder: RunFolder, label: str, chosen, formats: list[str
                                   stem=f"{label}-{args.algorithm}")
     except uav_export.ExportRefused as e:
         raise UsageError(f"--export: {e}; nothing written") from None
+    except ValueError as e:  # a geo package missing, or a place PROJ cannot convert
+        raise UsageError(f"--export: {e}") from None
     names = [os.path.join(folder.out, os.path.basename(f)) for f in files]
     print("  exported: " + ", ".join(names))
     return names
+
+
+def _html(out, stem, scen, result, info, chosen, note) -> str:
+    """The interactive view of the chosen path and the median run's front."""
+    from uavjax import view3d
+    from uavjax.geo import GeoError
+
+    m = info["median_run"]
+    members = np.flatnonzero(info["front_mask"][m])
+    k = None
+    if note and note.get("member") in members:
+        k = int(np.flatnonzero(members == note["member"])[0])
+    try:
+        return view3d.write_html(os.path.join(out, f"{stem}.html"), scen, chosen,
+                                 objectives=result.objectives[m, members], chosen=k)
+    except GeoError as e:
+        raise UsageError(f"--html: {e}") from None
 
 
 def _plots(out, scen, result, info, chosen) -> None:

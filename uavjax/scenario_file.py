@@ -39,13 +39,14 @@ _QUOTE = 60
 _UNITS = ("km", "m")
 _KEYS = {
     "": {"name", "constraint_model", "literal_g3", "units", "origin", "path", "bounds",
-         "limits", "terrain", "zones"},
+         "limits", "terrain", "zones", "crs", "zones_file"},
     "origin": {"lat", "lon", "alt"},
     "path": {"start", "end", "n_waypoints", "n_samples", "n_samples_safe"},
     "bounds": {"lower", "upper"},
     "limits": {"h_min", "theta_max_deg", "alpha_max_deg", "l_min", "l_max"},
     "terrain.peaks": {"type", "peaks"},
     "terrain.grid": {"type", "file", "format", "xy_scale", "z_scale"},
+    "terrain.geotiff": {"type", "file", "nodata", "resolution"},
     "peak": {"h", "o1", "o2", "L1", "L2"},
     "zone": {"x", "y", "r"},
 }
@@ -57,6 +58,7 @@ _REQUIRED = {
     "limits": {"h_min", "theta_max_deg", "alpha_max_deg", "l_min", "l_max"},
     "terrain.peaks": {"type", "peaks"},
     "terrain.grid": {"type", "file"},
+    "terrain.geotiff": {"type", "file"},
     "peak": {"h", "o1", "o2", "L1", "L2"},
     "zone": {"x", "y", "r"},
 }
@@ -253,6 +255,89 @@ def _matplotlib_dem(f: _File, need: Any, units: str):
     return x, y, elev[::-1] * to_units
 
 
+class _GeoInput:
+    """The geographic parts of a scenario file: ``crs``, GeoTIFF terrain and ``zones_file``.
+
+    They need the optional geo packages, imported only when a file uses them; a
+    :class:`~uavjax.geo.GeoError` (a missing package or a CRS PROJ does not know) becomes one
+    :class:`ScenarioError` line naming the file."""
+
+    def __init__(self, f: _File, doc: dict, path: Path, origin: tuple | None, units: str) -> None:
+        self.f, self.doc, self.path, self.origin, self.units = f, doc, path, origin, units
+        self.crs = f.string(doc["crs"], "crs") if "crs" in doc else None
+        self.zones_file = f.string(doc["zones_file"], "zones_file") if "zones_file" in doc else None
+        self.frame = None
+        self.zoneset = None
+
+    def _guard(self, fn, *args):
+        from uavjax.geo import GeoError
+
+        try:
+            return fn(*args)
+        except GeoError as e:
+            raise ScenarioError(f"{self.f.path}: {e}") from None
+
+    def _frame(self, field: str):
+        if self.frame is None:
+            if self.origin is None:
+                raise self.f.fail(field, "needs a geographic [origin] (or crs) to place the local frame")
+            from uavjax.geo.frame import frame
+
+            self.frame = self._guard(frame, self.origin, self.units)
+        return self.frame
+
+    def convert(self, start, end, lower, upper, zones):
+        if self.crs is None:
+            return start, end, lower, upper, zones
+        from uavjax.geo.mission import convert
+
+        m = self._guard(convert, self.crs, self.origin, start, end, lower, upper, zones,
+                        self.units, self.f.fail)
+        self.frame, self.origin = m.frame, m.origin
+        return m.start, m.end, m.lower, m.upper, m.zones
+
+    def geotiff(self, te: dict, lower, upper):
+        fr = self._frame("terrain")
+        name = self.f.string(te["file"], "terrain.file")
+        file = self.path.parent / name
+        if not file.is_file():
+            raise self.f.fail("terrain.file", f"elevation file not found: {str(file)!r}")
+        nodata = te.get("nodata", "error")
+        if nodata != "error":
+            nodata = self.f.number(nodata, "terrain.nodata")
+        res = te.get("resolution")
+        if res is not None:
+            res = self.f.number(res, "terrain.resolution", lo=0, lo_open=True)
+        from uavjax.geo.raster import read_geotiff
+
+        return self._guard(lambda: read_geotiff(file, fr, lower, upper, nodata=nodata,
+                                                resolution=res, fail=self.f.fail))
+
+    def zone_circles(self) -> list:
+        if self.zones_file is None:
+            return []
+        fr = self._frame("zones_file")
+        file = self.path.parent / self.zones_file
+        if not file.is_file():
+            raise self.f.fail("zones_file", f"file not found: {str(file)!r}")
+        from uavjax.geo.zones import load_zones
+
+        self.zoneset = self._guard(load_zones, file, fr, self.f.fail)
+        return list(self.zoneset.circles)
+
+    def check_points(self, start, end) -> None:
+        """Start and end must lie outside every polygon zone (circles are checked with the
+        file's own zones)."""
+        if self.zoneset is None:
+            return
+        from uavjax.geo.zones import point_in_polygon
+
+        for key, pt in (("start", start), ("end", end)):
+            for poly, name in zip(self.zoneset.polygons, self.zoneset.names, strict=True):
+                if point_in_polygon(pt[0], pt[1], poly):
+                    raise self.f.fail(f"path.{key}", f"lies inside the polygon no-fly zone {name} of zones_file {self.zones_file!r}")
+
+
 def _read_header(f: _File, doc: dict, p: Path) -> dict:
     out = {
         "name": f.string(doc.get("name", p.stem), "name"),
@@ -304,16 +389,19 @@ def _read_limits(f: _File, doc: dict) -> dict:
     return out
 
 
-def _read_terrain(f: _File, doc: dict, p: Path, units: str) -> AnalyticTerrain | GridTerrain:
+def _read_terrain(f: _File, doc: dict, p: Path, units: str, geo: _GeoInput, lower,
+                  upper) -> AnalyticTerrain | GridTerrain:
     te = doc["terrain"]
     if not isinstance(te, dict):
         raise f.fail("terrain", f"must be a table, got {_tname(te)}")
     if "type" not in te:
-        raise f.fail("terrain.type", "missing required key (\"peaks\" or \"grid\")")
-    kind = f.string(te.get("type"), "terrain.type", ("peaks", "grid"))
+        raise f.fail("terrain.type", "missing required key (\"peaks\", \"grid\" or \"geotiff\")")
+    kind = f.string(te.get("type"), "terrain.type", ("peaks", "grid", "geotiff"))
     f.table(te, "terrain", f"terrain.{kind}")
     if kind == "grid":
         return _read_grid(f, te, p, units)
+    if kind == "geotiff":
+        return geo.geotiff(te, lower, upper)
     pk = te["peaks"]
     if not isinstance(pk, list) or not pk:
         raise f.fail("terrain.peaks", "must be a non-empty array of tables [[terrain.peaks]]")
@@ -381,11 +469,20 @@ def load(path: Any) -> Scenario:
     s = _read_header(f, doc, p)
     s.update(_read_path_and_box(f, doc))
     s.update(_read_limits(f, doc))
-    ter = _read_terrain(f, doc, p, s["units"])
     zones = _read_zones(f, doc)
+    # Geographic input (the optional geo extra): convert to the local frame, read GeoTIFF
+    # terrain and GeoJSON zones there.
+    geo = _GeoInput(f, doc, p, s["origin"], s["units"])
+    s["start"], s["end"], s["lower"], s["upper"], zones = geo.convert(
+        s["start"], s["end"], s["lower"], s["upper"], zones)
+    s["origin"] = geo.origin
+    ter = _read_terrain(f, doc, p, s["units"], geo, s["lower"], s["upper"])
+    zones = zones + geo.zone_circles()
     _check_endpoints(f, s, zones, ter)
+    geo.check_points(s["start"], s["end"])
     # The safe model bounds every leg by l_max: N_w - 1 legs must be able to span the trip.
     span = math.dist(s["start"], s["end"])
     if s["constraint_model"] == "safe" and (s["n_waypoints"] - 1) * s["l_max"] < span:
         raise f.fail("limits.l_max", f"{s['n_waypoints'] - 1} legs of at most {s['l_max']:g} cannot span the {span:.6g} from start to end (raise l_max or path.n_waypoints)")
-    return make(terrain=ter, zones=zones, **s)
+    polygons = geo.zoneset.polygons if geo.zoneset is not None else ()
+    return make(terrain=ter, zones=zones, polygons=polygons, **s)

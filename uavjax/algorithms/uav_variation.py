@@ -42,6 +42,7 @@ from typing import NamedTuple
 import jax
 import jax.numpy as jnp
 
+from uavjax.algorithms import polygon_variation
 from uavjax.engine import operators
 from uavjax.engine.core import Population
 from uavjax.paths import to_decisions, to_path
@@ -169,6 +170,7 @@ class _Draws(NamedTuple):
     u_flip: jax.Array  # uniform, Formula 18's half-turn
     n_angle: jax.Array  # standard normal, Formula 18's angle
     n_terrain: jax.Array  # (N, 2) standard normal, Formula 19
+    k_polygon: jax.Array  # key of Formula 18's polygon counterpart (unused without polygons)
 
 
 def _draw(key: jax.Array, n: int, n_w: int, n_par: int) -> _Draws:
@@ -182,6 +184,7 @@ def _draw(key: jax.Array, n: int, n_w: int, n_par: int) -> _Draws:
         u_flip=jax.random.uniform(k1, (n,)),
         n_angle=jax.random.normal(k2, (n,)),
         n_terrain=jax.random.normal(k19, (n, 2)),
+        k_polygon=jax.random.fold_in(k18, 1),
     )
 
 
@@ -361,6 +364,7 @@ def _step(d: _Draws, fixed, paths, parents_paths, q3b, q5b, push, scenario: Scen
     gauss = x + params.sigma_terrain * span * d.n_terrain  # Formula 19
     circle = _zone_point(d.u_flip, d.n_angle, x, scenario, params.theta_scale,
                          params.zone_margin)  # Formula 18
+    circle = polygon_variation.zone_point(d.k_polygon, x, circle, scenario, params.zone_margin)
 
     rule = jnp.where(nofly, RULE_NOFLY, jnp.where(terrain, RULE_TERRAIN, RULE_LINE))
     rule = jnp.where((nofly | terrain) & from_member, RULE_MEMBER, rule)
@@ -389,7 +393,7 @@ def _step(d: _Draws, fixed, paths, parents_paths, q3b, q5b, push, scenario: Scen
 
     # Backup arrays (Algorithm 3 lines 15, 22-23): only a new waypoint that itself satisfies
     # the constraint joins (the text: "we add new individuals that satisfy the constraints").
-    ok5 = _outside_zones(new_xy, scenario)
+    ok5 = _outside_zones(new_xy, scenario) & polygon_variation.outside_polygons(new_xy, scenario)
     ok3 = z >= ground + scenario.h_min - 1e-5 * jnp.maximum(1.0, jnp.abs(ground))
     q5b = q5b.at[rows, j].set(in_q5b | (nofly & ok5))
     q3b = q3b.at[rows, j].set(in_q3b | (terrain & ok3))
