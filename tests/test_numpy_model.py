@@ -12,6 +12,7 @@ import pytest
 
 sys.path.insert(0, os.path.join(os.path.dirname(__file__), os.pardir, "scripts"))
 import numpy_model as nm  # noqa: E402
+from reference_model import evaluate_one  # noqa: E402
 
 from uavjax import paths, problem, scenarios  # noqa: E402
 
@@ -54,13 +55,19 @@ def test_numpy_model_equals_kernel(case, dtype):
     ref = _jax(p, sc)
     got = nm.evaluate(p, sd)
     # Near a threshold a sample may count in one and not the other (the per-segment mean
-    # then jumps); such paths are few and are left out.
-    tie = nm.near_tie(p, sd)
-    assert tie.sum() <= 10, tie.sum()
-    keep = ~tie
-    for name, a, b in zip(("f", "g", "c3", "c5"), got, ref, strict=True):
+    # then jumps). Which paths are near one is decided by the loop model of
+    # tests/reference_model.py, not by the NumPy model under test: every path where the two
+    # disagree must be one it flags, and there must be few.
+    close = np.ones(len(p), bool)
+    for a, b in zip(got, ref, strict=True):
         assert a.dtype == dtype
-        np.testing.assert_allclose(a[keep], b[keep], rtol=2e-4, atol=2e-5, err_msg=name)
+        ok = np.isclose(a, b, rtol=2e-4, atol=2e-5)
+        close &= ok.reshape(len(p), -1).all(axis=1)
+    apart = np.flatnonzero(~close)
+    assert len(apart) <= 10, apart
+    for i in apart:
+        assert evaluate_one(p[i], sc, tie=1e-4)[4], f"path {i} disagrees away from any threshold"
+    keep = close
     # The cases do exercise every term (else agreement would be vacuous).
     g = ref[1][keep]
     assert (g > 0).mean(axis=0).min() > 0.05, (g > 0).mean(axis=0)

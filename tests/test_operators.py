@@ -226,5 +226,18 @@ def test_operators_deterministic_and_jittable():
     k = jax.random.PRNGKey(11)
     a = jax.random.uniform(k, (10, 4))
     b = a[::-1]
-    f = jax.jit(lambda key: op.polynomial_mutation(key, op.sbx(key, a, b, 0.0, 1.0), 0.0, 1.0))
-    np.testing.assert_array_equal(np.asarray(f(k)), np.asarray(f(k)))
+
+    def f(key):
+        return op.polynomial_mutation(key, op.sbx(key, a, b, 0.0, 1.0), 0.0, 1.0)
+
+    # Op by op, twice, from two equal keys built apart: randomness drawn from anywhere but
+    # the key (NumPy's or Python's global state) would make the two differ.
+    eager = np.asarray(f(k))
+    np.testing.assert_array_equal(np.asarray(f(jax.random.PRNGKey(11))), eager)
+    # Compiled, the same numbers (up to float32 rounding of fused arithmetic): a value frozen
+    # at trace time instead of computed from the key would differ from the eager run.
+    fj = jax.jit(f)
+    np.testing.assert_allclose(np.asarray(fj(k)), eager, rtol=1e-6, atol=1e-7)
+    # and the key matters: another key, other children
+    other = np.asarray(fj(jax.random.PRNGKey(12)))
+    assert (other != eager).mean() > 0.5
