@@ -102,6 +102,14 @@ def _np_generation(x0, f0, cv0, z0, W, xo, fo, cvo, push, eps, nr):
     return x, f, cv, z
 
 
+def _np_epsilon(cv, eps_prev, tau=0.05, alpha=0.95):
+    """PlatEMO PPS.m's epsilon update in the pull stage, one generation after a switch that set
+    ``epsilon(0) = 0`` (so the ramp branch gives 0): ``(1 - tao) epsilon`` while the feasible
+    share is below ``alpha``. ``tao = 0.05`` and ``alpha = 0.95`` are PPS.m's constants."""
+    rf = np.mean(cv <= 0)
+    return (1 - tau) * eps_prev if rf < alpha else 0.0
+
+
 @pytest.mark.parametrize("pull", [False, True])
 def test_replacement_rule_matches_platemo(pull):
     prob = benchmarks.constr()
@@ -122,9 +130,16 @@ def test_replacement_rule_matches_platemo(pull):
     from uavjax.engine.refpoints import das_dennis
 
     W = das_dennis(n, 2)[0]
-    x, f, cv, z = _np_generation(np.asarray(s.pop.x), np.asarray(s.pop.f), np.asarray(s.pop.cv),
+    cv0 = np.asarray(s.pop.cv)
+    eps = _np_epsilon(cv0, 2.0) if pull else 0.0
+    if pull:
+        # the step computed the same epsilon, and it splits the population: the rule's
+        # epsilon terms decide some replacements
+        assert float(s1.pps.epsilon) == pytest.approx(eps, rel=1e-6)
+        assert (cv0 <= eps).any() and (cv0 > eps).any(), (cv0, eps)
+    x, f, cv, z = _np_generation(np.asarray(s.pop.x), np.asarray(s.pop.f), cv0,
                                  np.asarray(s.z), W, xo, np.asarray(off.f), np.asarray(off.cv),
-                                 not pull, float(s1.pps.epsilon), n)
+                                 not pull, eps, n)
     np.testing.assert_allclose(np.asarray(s1.pop.x), x, rtol=1e-6)
     np.testing.assert_allclose(np.asarray(s1.pop.cv), cv, rtol=1e-6)
     np.testing.assert_allclose(np.asarray(s1.z), z, rtol=1e-6)

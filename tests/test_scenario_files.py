@@ -257,28 +257,38 @@ def jacksboro():
     return scenarios.load(JACKSBORO)
 
 
-def test_jacksboro_loads(jacksboro):
+@pytest.fixture(scope="module")
+def dem():
+    """matplotlib's own copy of the DEM, the source the example was converted from: a load
+    error here is a failure (matplotlib is a dependency and ships its sample data)."""
+    import matplotlib.cbook as cbook
+
+    d = cbook.get_sample_data("jacksboro_fault_dem.npz")
+    return {k: np.asarray(d[k]) for k in d.files}
+
+
+def test_jacksboro_loads(jacksboro, dem):
     sc = jacksboro
     assert isinstance(sc.terrain, terrain.GridTerrain)
     assert sc.constraint_model == "safe" and sc.units == "km"
     assert sc.origin == (36.44625, -84.41375, 0.0)
-    assert sc.terrain.z.shape == (344, 403)
-    # 3 arc-seconds: 92.67 m per row; 92.67 cos(36.73 deg) = 74.27 m per column.
-    assert float(sc.terrain.y[1] - sc.terrain.y[0]) == pytest.approx(0.0926667, rel=1e-5)
-    assert float(sc.terrain.x[1] - sc.terrain.x[0]) == pytest.approx(0.0742660, rel=1e-5)
-    assert float(sc.terrain.z.min()) == pytest.approx(0.236) and float(sc.terrain.z.max()) == pytest.approx(1.076)
+    # Shape, spacing and heights against the source DEM, converted as the example file says
+    # (metres to km; 111.2 km per degree, times cos(latitude) east-west, as matplotlib's
+    # hill-shading example does).
+    elev = dem["elevation"].astype(float)
+    assert sc.terrain.z.shape == elev.shape == (344, 403)
+    assert float(sc.terrain.y[1] - sc.terrain.y[0]) == pytest.approx(111.2 * float(dem["dy"]), rel=1e-5)
+    east = 111.2 * float(dem["dx"]) * math.cos(math.radians(float(dem["ymin"])))
+    assert float(sc.terrain.x[1] - sc.terrain.x[0]) == pytest.approx(east, rel=1e-5)
+    assert float(sc.terrain.x[-1]) == pytest.approx(402 * east, rel=1e-4)
+    assert float(sc.terrain.z.min()) == pytest.approx(elev.min() / 1000, rel=1e-6)
+    assert float(sc.terrain.z.max()) == pytest.approx(elev.max() / 1000, rel=1e-6)
 
 
-def test_jacksboro_grid_is_matplotlibs_dem(jacksboro, tmp_path):
-    cbook = pytest.importorskip("matplotlib.cbook")
-    try:
-        dem = cbook.get_sample_data("jacksboro_fault_dem.npz")
-    except Exception:  # noqa: BLE001
-        pytest.skip("matplotlib sample data not installed")
-    elev = np.asarray(dem["elevation"], float)
+def test_jacksboro_grid_is_matplotlibs_dem(jacksboro, dem, tmp_path):
+    elev = dem["elevation"].astype(float)
     # Row 0 of the DEM is the northern edge; the grid's last row. Node (i, j) in km.
-    np.testing.assert_allclose(np.asarray(jacksboro.terrain.z[-1]), elev[0] / 1000, rtol=1e-6)
-    np.testing.assert_allclose(np.asarray(jacksboro.terrain.z[0, :5]), elev[-1, :5] / 1000, rtol=1e-6)
+    np.testing.assert_allclose(np.asarray(jacksboro.terrain.z), elev[::-1] / 1000, rtol=1e-6)
     # The same file read straight from matplotlib gives the bit-identical terrain.
     text = JACKSBORO.read_text().replace('file = "jacksboro_dem.npz"', 'file = "matplotlib:jacksboro_fault_dem.npz"')
     text = text.replace('format = "xyz"', 'format = "matplotlib"')
