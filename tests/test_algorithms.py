@@ -1,26 +1,22 @@
 """The generational algorithms converge on standard benchmarks.
 
-Thresholds come from pymoo 0.6.2 on the same budget (population 40, 100 generations, 10 seeds;
-script in the comment below): IGD medians ZDT1 (n_var = 10): NSGA-II 0.0120, NSGA-III 0.0114;
-CONSTR: NSGA-II 0.0494, NSGA-III 0.0574. We ask our median over 4 runs to be within twice
-pymoo's median.
-
-    NSGA2(pop_size=40) / NSGA3(ref_dirs=das-dennis(2, n_partitions=39), pop_size=40),
-    minimize(problem, alg, ("n_gen", 100), seed=s), IGD(front)(res.F)
+Each limit is twice the median IGD of pymoo 0.6's NSGA-II or NSGA-III (the nearest pymoo has
+to A-NSGA-III) on the same budget (population 40, 100 generations, 10 seeds), measured by
+``scripts/thresholds.py``; ``results/thresholds/thresholds.md`` lists it beside our numbers
+and what no progress scores (ZDT1 about 1.9, CONSTR 0.46, against limits of 0.023 and 0.10).
+We ask the median over 4 runs to stay below it. On CONSTR, random search on the whole budget
+also passes (0.049): there the test tells an optimiser from no progress, not a weak one from
+a good one.
 """
 
 import numpy as np
 import pytest
+from helpers import convergence_limit
 
 from uavjax import metrics
 from uavjax.engine import benchmarks, registry
 from uavjax.engine.runner import run_algorithm
 
-PYMOO_MEDIAN = {
-    ("zdt1", "nsga2"): 0.0120, ("zdt1", "nsga3"): 0.0114, ("zdt1", "ansga3"): 0.0114,
-    ("zdt1", "ansga3-pps-generic"): 0.0114,
-    ("constr", "nsga2"): 0.0494, ("constr", "nsga3"): 0.0574, ("constr", "ansga3"): 0.0574,
-}
 PROBLEMS = {
     "zdt1": (lambda: benchmarks.zdt1(10), benchmarks.zdt1_front),
     "constr": (benchmarks.constr, benchmarks.constr_front),
@@ -49,6 +45,6 @@ CASES.append(("zdt1", "ansga3-pps-generic"))
 @pytest.mark.parametrize("problem_name,alg_name", CASES)
 def test_converges_like_pymoo(problem_name, alg_name):
     igd, res = _median_igd(problem_name, alg_name)
-    assert igd <= 2.0 * PYMOO_MEDIAN[(problem_name, alg_name)], igd
+    assert igd < convergence_limit(f"test_algorithms::{problem_name}-{alg_name}"), igd
     # every run ends with a fully feasible population on these easy problems
     assert (res.cv <= 0).all()

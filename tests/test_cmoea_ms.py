@@ -2,17 +2,12 @@
 PlatEMO's ``CalCV``, ``CalSDE``, ``CalFitness`` and ``EnvironmentalSelection``; convergence on
 ZDT1 and CTP1; the stage rule; determinism and vmap equivalence.
 
-Convergence thresholds, from pymoo 0.6.2 on the same budget (N = 40, 100 generations,
-10 seeds; pymoo has no CMOEA-MS, so NSGA-II is the reference):
-
-* ZDT1 (n_var = 10): pymoo NSGA-II IGD median 0.0120 (worst 0.0136). Ours (10 seeds, measured
-  when writing this): median 0.0131, worst 0.0285.
-* CTP1 (Deb et al. 2001, n_var = 5, two constraints, pymoo's definition; front = the upper
-  envelope of the constraint curves and ``exp(-f1)``): pymoo NSGA-II median 0.0105 (worst
-  0.039). Ours: median 0.0124, worst 0.088.
-
-We require the median of 3 runs below 0.025 (ZDT1) and 0.03 (CTP1), about twice pymoo's
-median. Not used: CONSTR, where CMOEA-MS with lambda = 0.5 never reaches stage 2 (its
+Convergence limits: twice the median IGD of pymoo 0.6's NSGA-II (pymoo has no CMOEA-MS) on
+the same budget (N = 40, 100 generations, 10 seeds) on ZDT1 (n_var = 10) and CTP1 (Deb et
+al. 2001, n_var = 5, two constraints, pymoo's definition; front = the upper envelope of the
+constraint curves and ``exp(-f1)``), measured by ``scripts/thresholds.py``
+(``results/thresholds/thresholds.md``). The median of 3 runs must stay below it.
+Not used: CONSTR, where CMOEA-MS with lambda = 0.5 never reaches stage 2 (its
 (SDE, CV) trade-off keeps about a quarter of the population feasible, since the unconstrained
 optimum is infeasible there) and ends with IGD near 0.85; that is the algorithm's behaviour,
 not a fault we test for.
@@ -22,12 +17,11 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 import pytest
-from helpers import igd, scan_runner
+from helpers import convergence_limit, ctp1, igd, scan_runner
 from scipy.spatial.distance import cdist
 
 from uavjax.engine import benchmarks
 from uavjax.engine import cmoea_ms as cm
-from uavjax.engine.core import Problem
 
 GENS = 100
 
@@ -207,30 +201,6 @@ def test_truncation_under_vmap_with_a_lane_of_duplicates():
 # --- whole runs -------------------------------------------------------------------------------
 
 
-def ctp1(n_var=5):
-    """CTP1 with two constraints as in pymoo (a, b from its recursion)."""
-    a, b = np.zeros(3), np.zeros(3)
-    a[0] = b[0] = 1.0
-    step = alpha = 1 / 3
-    for j in range(2):
-        beta = a[j] * np.exp(-b[j] * alpha)
-        a[j + 1] = (a[j] + beta) / 2
-        b[j + 1] = -1 / alpha * np.log(beta / a[j + 1])
-        alpha += step
-    a, b = a[1:], b[1:]
-    aj, bj = jnp.asarray(a, jnp.float32), jnp.asarray(b, jnp.float32)
-
-    def evaluate(x):
-        g = 1.0 + jnp.sum(x[1:])
-        f1 = x[0]
-        f2 = g * jnp.exp(-f1 / g)
-        return jnp.stack([f1, f2]), aj * jnp.exp(-bj * f1) - f2
-
-    f1 = np.linspace(0, 1, 1000)
-    front = np.stack([f1, np.maximum(np.exp(-f1), np.max(a[:, None] * np.exp(-b[:, None] * f1), 0))], 1)
-    return Problem(evaluate, np.zeros(n_var), np.ones(n_var), name="ctp1"), front
-
-
 @pytest.fixture(scope="module")
 def zdt1_runs():
     one = scan_runner(cm.make_cmoea_ms(benchmarks.zdt1(10), 40, GENS), GENS)
@@ -243,7 +213,7 @@ def zdt1_runs():
 def test_zdt1_converges_and_stage_rule(zdt1_runs):
     _, _, pops, recs = zdt1_runs
     igds = [igd(np.asarray(pops.f[r]), benchmarks.zdt1_front()) for r in range(3)]
-    assert np.median(igds) < 0.025, igds
+    assert np.median(igds) < convergence_limit("test_cmoea_ms::zdt1"), igds
     # unconstrained: everyone feasible, so stage 2 once 10 % of the budget is spent,
     # i.e. from generation t = 9 (t + 1 >= 0.1 * 100); record r is generation t = r + 1.
     stage = np.asarray(recs["stage"])
@@ -255,7 +225,7 @@ def test_ctp1_converges():
     keys = jax.random.split(jax.random.PRNGKey(0), 3)
     pops, recs = jax.jit(jax.vmap(scan_runner(cm.make_cmoea_ms(prob, 40, GENS), GENS)))(keys)
     igds = [igd(np.asarray(pops.f[r])[np.asarray(pops.cv[r]) <= 0], front) for r in range(3)]
-    assert np.median(igds) < 0.03, igds
+    assert np.median(igds) < convergence_limit("test_cmoea_ms::ctp1"), igds
     assert (np.asarray(recs["stage"])[:, -1] == 2).all()
 
 

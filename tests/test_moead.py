@@ -1,25 +1,17 @@
 """MOEA/D-PPS (PlatEMO PPS.m): replacement rule and archive against NumPy transcriptions,
 convergence on ZDT1 and CONSTR, determinism and vmap equivalence.
 
-Convergence thresholds, from pymoo 0.6.2 on the same budget (N = 40, 100 generations,
-10 seeds; IGD against the analytic fronts of ``uavjax.engine.benchmarks``):
-
-* ZDT1 (n_var = 10): pymoo ``MOEAD(das-dennis(2, 39), n_neighbors=4,
-  prob_neighbor_mating=0.9)`` median 0.0187 (worst 0.107); NSGA-II median 0.0120.
-  Ours (10 seeds, measured when writing this): median 0.0285, worst 0.045.
-* CONSTR: pymoo's MOEAD refuses constraints; NSGA-II median 0.0494 (worst 0.052).
-  Ours: median 0.066, worst 0.090 (Tchebycheff weights without normalisation spread
-  unevenly over CONSTR's badly scaled front, f2 in [1, 9]).
-
-We require the mean over 3 runs to stay below 0.05 (ZDT1) and 0.10 (CONSTR): within about
-twice the pymoo references, while a random population scores above 1.
+Convergence limits: twice the median IGD of a pymoo 0.6 algorithm on the same budget
+(N = 40, 100 generations, 10 seeds): MOEAD on ZDT1, NSGA-II on CONSTR (pymoo's MOEAD refuses
+constraints), measured by ``scripts/thresholds.py`` (``results/thresholds/thresholds.md``).
+The median of 3 runs must stay below it.
 """
 
 import jax
 import jax.numpy as jnp
 import numpy as np
 import pytest
-from helpers import igd, scan_runner
+from helpers import convergence_limit, igd, scan_runner
 
 from uavjax.engine import benchmarks
 from uavjax.engine.core import Population
@@ -49,7 +41,7 @@ def test_zdt1_converges(zdt1_runs):
     _, _, pops, recs = zdt1_runs
     front = benchmarks.zdt1_front()
     igds = [igd(np.asarray(pops.f[r]), front) for r in range(3)]
-    assert np.mean(igds) < 0.05, igds
+    assert np.median(igds) < convergence_limit("test_moead::zdt1"), igds
     assert (np.asarray(recs["archive_size"][:, -1]) == 40).all()
 
 
@@ -59,7 +51,7 @@ def test_constr_converges_and_pps_runs_its_stages(constr_runs):
     cv = np.asarray(pops.cv)
     assert (cv <= 0).all()  # the archive is full of feasible members
     igds = [igd(np.asarray(pops.f[r]), front) for r in range(3)]
-    assert np.mean(igds) < 0.10, igds
+    assert np.median(igds) < convergence_limit("test_moead::constr"), igds
     push = np.asarray(recs["push"])
     eps = np.asarray(recs["epsilon"])
     for r in range(3):

@@ -337,16 +337,19 @@ def test_uav_offspring_properties():
     out = np.asarray(offspring(key, bad, jnp.bool_(False), sc, params=P, mating=(ia, ib)))
     cp = np.asarray(to_path(out, sc))
     pp = np.asarray(to_path(bad.x, sc))
+    both = 0
     for i in range(n):
         from_a = np.all(cp[i] == pp[ia[i]], axis=-1)[1:-1]
         from_b = np.all(cp[i] == pp[ib[i]], axis=-1)[1:-1]
         kept = from_a | from_b
         assert kept.sum() >= 18 - 10
-        # a-prefix then b-suffix among kept waypoints
+        # a-prefix then b-suffix among kept waypoints (an empty side bounds nothing)
         la = np.where(from_a)[0]
         lb = np.where(from_b)[0]
-        if la.size and lb.size:
-            assert la.max() < lb.min()
+        assert la.max(initial=-1) < lb.min(initial=18), (i, la, lb)
+        both += bool(la.size and lb.size)
+    # most children keep waypoints of both parents, so the order is checked, not vacuous
+    assert both >= n // 2, both
 
 
 def test_vmap_over_keys_equals_loop():
