@@ -1,0 +1,129 @@
+"""Bit-identity claims at the optimisation level users run: a chunked sweep equals one scan, a
+resumed sweep equals the uninterrupted one, and a sharded sweep equals the unsharded one.
+
+The suite compiles with XLA's backend optimisation level 0 (conftest.py), which users never
+run; a fusion or a reassociation that only the default level performs could break an
+identity there alone. So one subprocess, with ``XLA_FLAGS`` holding only
+``--xla_force_host_platform_device_count=4`` (the default optimisation level, four CPU
+devices) and ``JAX_PLATFORMS=cpu``, runs every side of every comparison: both sides on the
+same platform, in the same process. One tiny configuration (NSGA-II on CONSTR, population 8,
+6 generations, 6 runs, padded to 8 over the 4 devices when sharded) keeps the default
+level's slower compiles to four programs (one scan, sharded, interrupted, resumed); the
+UAV algorithms' chunking is checked at level 0 only (tests/test_runner.py, the CLI's
+resume): one of their programs costs about as much at the default level as these four.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import subprocess
+import sys
+import textwrap
+
+import numpy as np
+import pytest
+
+GENS = 6
+
+_CHILD = textwrap.dedent("""
+    import json, sys
+    import jax
+    import numpy as np
+    from uavjax.engine import runner
+
+    assert len(jax.devices()) == 4 and jax.devices()[0].platform == "cpu", jax.devices()
+    seen = []
+    _orig = runner._mesh_for
+
+    def spy(runs):
+        mesh, padded = _orig(runs)
+        seen.append({"mesh_devices": None if mesh is None else int(mesh.devices.size),
+                     "padded": padded})
+        return mesh, padded
+
+    runner._mesh_for = spy
+    import uavjax
+    from uavjax.engine import benchmarks, registry
+    from uavjax.engine.runner import run_algorithm
+
+    out, gens = sys.argv[1], int(sys.argv[2])
+    alg = registry.build("nsga2", benchmarks.constr(), 8, gens)
+    got = {}
+
+    def keep(tag, r):
+        got.update({f"{tag}/x": r.decisions, f"{tag}/f": r.objectives, f"{tag}/cv": r.cv,
+                    **{f"{tag}/hist_{k}": v for k, v in r.history.items()}})
+
+    keep("one", run_algorithm(alg, gens, runs=6, seed=0, shard=False))
+    keep("sharded", uavjax.optimize(benchmarks.constr(), "nsga2", pop_size=8, generations=gens,
+                                    runs=6, seed=0))
+
+    class Stop(Exception):
+        pass
+
+    def boom(done, total):
+        if done == 5:
+            raise Stop()
+
+    # Chunks of 4: interrupted in the second chunk, resumed from the checkpoint after the
+    # first, finished by a masked chunk that runs past the end. Equal to one scan, this is
+    # both "chunked = one scan" and "resumed = uninterrupted" (each run_algorithm call here
+    # compiles its own program; a separate chunked run would cost one more compile).
+    try:
+        run_algorithm(alg, gens, runs=6, seed=0, chunk=4, checkpoint_dir=sys.argv[3],
+                      progress=boom, shard=False)
+        jax.effects_barrier()
+        raise SystemExit("the interrupted run was not interrupted")
+    except Exception as e:  # the callback's error surfaces through XLA
+        if isinstance(e, SystemExit):
+            raise
+    assert __import__("os").path.exists(sys.argv[3] + "/checkpoint.npz")
+    keep("resumed", run_algorithm(alg, gens, runs=6, seed=0, chunk=4, checkpoint_dir=sys.argv[3],
+                                  resume=True, shard=False))
+    np.savez(out, **got)
+    print("SEEN" + json.dumps(seen))
+""")
+
+
+@pytest.fixture(scope="module")
+def child(tmp_path_factory):
+    d = tmp_path_factory.mktemp("identity")
+    env = dict(os.environ)
+    env["XLA_FLAGS"] = "--xla_force_host_platform_device_count=4"
+    env["JAX_PLATFORMS"] = "cpu"
+    p = subprocess.run([sys.executable, "-c", _CHILD, str(d / "out.npz"), str(GENS), str(d / "ckpt")],
+                       env=env, capture_output=True, text=True, timeout=600)
+    assert p.returncode == 0, p.stderr[-3000:]
+    seen = json.loads(p.stdout.split("SEEN", 1)[1])
+    with np.load(d / "out.npz") as data:
+        arrays = {k: data[k] for k in data.files}
+    return seen, arrays
+
+
+def _side(arrays, tag):
+    return {k.split("/", 1)[1]: v for k, v in arrays.items() if k.startswith(tag + "/")}
+
+
+def _assert_identical(arrays, a, b):
+    x, y = _side(arrays, a), _side(arrays, b)
+    assert set(x) == set(y) and "x" in x and "hist_feasible_ratio" in x
+    for k in x:
+        np.testing.assert_array_equal(x[k], y[k], err_msg=f"{a} vs {b}: {k}")
+
+
+def test_sweep_was_sharded_and_padded(child):
+    seen, arrays = child
+    # only the optimize() call shards: 6 runs over 4 devices, padded to 8
+    assert {"mesh_devices": 4, "padded": 8} in seen
+    # the padding runs are dropped: every array has the 6 runs asked for
+    assert all(v.shape[0] == 6 for v in arrays.values())
+
+
+@pytest.mark.parametrize("other", ["sharded", "resumed"])
+def test_identical_to_one_unsharded_scan(child, other):
+    _, arrays = child
+    _assert_identical(arrays, "one", other)
+    # the runs differ from each other: the comparison is not of six copies of one run
+    x = _side(arrays, "one")["x"]
+    assert not np.allclose(x[0], x[1])
