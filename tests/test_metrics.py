@@ -98,3 +98,16 @@ def test_knee_hand_case():
     # A zero-range objective contributes 0 (no NaN).
     G = jnp.array([[1.0, 2.0], [3.0, 2.0], [2.0, 2.0]])
     assert int(knee(G, jnp.ones(3, bool))) == 0
+
+
+def test_knee_on_an_empty_mask_is_index_zero_whatever_the_objectives():
+    # Member 4 would be the knee of the whole set, and the others carry inf and NaN: with
+    # nothing selected, the documented answer is 0, a valid index, jitted or not and per row
+    # under vmap (a run without a feasible member).
+    F = jnp.array([[0.0, 10.0], [jnp.inf, 4.0], [10.0, jnp.nan], [5.0, 5.0], [1.0, 1.0]])
+    empty = jnp.zeros(5, bool)
+    assert int(knee(F, jnp.ones(5, bool).at[1].set(False).at[2].set(False))) == 4
+    assert int(knee(F, empty)) == 0
+    assert int(jax.jit(knee)(F, empty)) == 0
+    rows = jax.vmap(knee)(jnp.stack([F, F[::-1]]), jnp.stack([empty, jnp.ones(5, bool).at[2:].set(False)]))
+    assert rows.tolist() == [0, 0]  # the second row's set is {F[4], F[3]} reversed: (1, 1) first

@@ -1,50 +1,102 @@
 """The paper's algorithms on UAV paths, through ``uavjax.optimize``."""
 
+import csv
 import dataclasses
+import os
 
 import jax
 import jax.numpy as jnp
 import numpy as np
 import pytest
+from reference_model import evaluate_one
 
 import uavjax
 from uavjax import problem as uav_problem
 from uavjax import scenarios
 from uavjax.algorithms.uav import ABLATIONS, PAPER_ALGORITHMS, UAVProblem, _pad_zones
 
+GENS, POP = 150, 40
+TC = int(np.ceil(0.6 * GENS))  # Table 3's T_c = 0.6 T_max: the first generation with epsilon = 0
+#: f1 >= 1 and f2 >= h_min for every feasible path under the intended g3: the normalised HV
+#: of any feasible set is at most this (reference point 3.5, 3.5).
+HV_BOUND = (1 - 1 / 3.85) * (1 - 0.5 / 3.85)
+
+
+def _reproduction_mean(algorithm):
+    """Mean final HV of ``algorithm`` on scenario 2 (intended g3, paper model) in the committed
+    full reproduction (30 runs x 500 generations, population 100): results/reproduction/."""
+    path = os.path.join(os.path.dirname(__file__), os.pardir, "results", "reproduction", "tables.csv")
+    with open(path) as fh:
+        for r in csv.DictReader(fh):
+            if (r["reading"], r["table"], r["scenario"], r["algorithm"]) == (
+                    "intended", "table5", "scenario2", algorithm):
+                return float(r["hv_mean"])
+    raise AssertionError(f"no row for {algorithm} in {path}")
+
 
 @pytest.fixture(scope="module")
 def short_run():
     # A short ANSGA-III-PPS run on scenario2 (population 40, 150 generations, 2 runs).
-    return uavjax.optimize("scenario2", "ansga3-pps", pop_size=40, generations=150, runs=2, seed=0)
+    return uavjax.optimize("scenario2", "ansga3-pps", pop_size=POP, generations=GENS, runs=2, seed=0)
 
 
 def test_short_ansga3_pps_run_reaches_feasibility(short_run):
     res = short_run
     assert (res.cv <= 0).any(axis=1).all(), res.cv.min(axis=1)
-    # the push stage ends, and epsilon is back to 0 at the end (T >= T_c)
+    # the push stage ends, and epsilon is back to 0 from T_c on
     assert not res.history["push"][:, -1].any()
-    assert (res.history["epsilon"][:, -1] == 0).all()
-    # feasible members are feasible by the model itself, re-evaluated from their decisions
-    prob = UAVProblem(scenarios.get("scenario2"))
-    paths = prob.to_paths(res.decisions)
-    ev = uav_problem.evaluate(paths, scenarios.get("scenario2"))
-    np.testing.assert_allclose(np.asarray(ev.cv), res.cv, rtol=1e-5, atol=1e-6)
-    # HV history is non-decreasing once feasible... at least it ends positive
-    assert (res.history["hv"][:, -1] > 0).all()
+    assert (res.history["epsilon"][:, TC - 1:] == 0).all()
+    assert (res.history["epsilon"][:, : TC - 1] > 0).any(axis=1).all()  # it was relaxed
+
+
+def test_cv_agrees_with_the_loop_reference_model(short_run):
+    # The final members' CV, re-evaluated from their decisions by the float64 loop model of
+    # tests/reference_model.py (written from the paper, not from uavjax.problem).
+    sc = scenarios.get("scenario2")
+    paths = np.asarray(UAVProblem(sc).to_paths(short_run.decisions)).reshape(-1, sc.n_waypoints, 3)
+    ref = [evaluate_one(p, sc, tie=2e-5) for p in paths]
+    tie = np.array([r[4] for r in ref])
+    assert tie.mean() < 0.1
+    cv_ref = np.array([r[1].sum() for r in ref])
+    f_ref = np.array([r[0] for r in ref])
+    cv, f = short_run.cv.reshape(-1), short_run.objectives.reshape(-1, 2)
+    np.testing.assert_allclose(cv[~tie], cv_ref[~tie], rtol=1e-4, atol=1e-5)
+    np.testing.assert_allclose(f[~tie], f_ref[~tie], rtol=1e-5, atol=1e-6)
+    # the run ends all feasible: what is checked here is that they are feasible by the
+    # reference too (the tiny runs below compare infeasible members' CV)
+    assert (cv == 0).all() and (cv_ref[~tie] == 0).all()
+
+
+def test_hv_reaches_the_level_of_the_next_best_algorithm(short_run):
+    hv = short_run.history["hv"]
+    # Never above what any feasible set can score under the intended g3, and above the mean
+    # that ANSGA-III-PM (second in the reproduction's Table 5) reaches on the full budget.
+    assert hv.max() <= HV_BOUND + 1e-6
+    assert (hv[:, -1] > _reproduction_mean("ansga3-pm")).all(), hv[:, -1]
+
+
+def test_no_loss_once_epsilon_is_zero(short_run):
+    # From T_c on the selection is elitist constraint domination: no feasible member is lost
+    # while the population has room for every feasible one, so the feasible share never
+    # falls; the feasible first front survives whole (it stays below N members here), so its
+    # HV never falls either, beyond float32 rounding of the HV itself.
+    fr = short_run.history["feasible_ratio"][:, TC - 1:]
+    hv = short_run.history["hv"][:, TC - 1:]
+    assert (np.diff(fr, axis=1) >= 0).all()
+    assert (np.diff(hv, axis=1) >= -1e-6).all(), np.diff(hv, axis=1).min()
+    assert (hv[:, -1] > hv[:, 0]).any()  # and it did improve there: the check is not of a constant
 
 
 def test_decisions_stay_in_the_box(short_run):
     lo, hi = scenarios.get("scenario2").lower, scenarios.get("scenario2").upper
-    x = short_run.decisions.reshape(2, 40, -1, 3)
+    x = short_run.decisions.reshape(2, POP, -1, 3)
     assert (x >= np.asarray(lo) - 1e-6).all() and (x <= np.asarray(hi) + 1e-6).all()
 
 
-def test_scenario_name_and_pytree_give_the_same_run():
-    a = uavjax.optimize("scenario2", "ansga3-pps", pop_size=40, generations=150, runs=2, seed=0)
-    b = uavjax.optimize(scenarios.get("scenario2"), "ansga3-pps", pop_size=40, generations=150,
+def test_scenario_name_and_pytree_give_the_same_run(short_run):
+    b = uavjax.optimize(scenarios.get("scenario2"), "ansga3-pps", pop_size=POP, generations=GENS,
                         runs=2, seed=0)
-    np.testing.assert_array_equal(a.decisions, b.decisions)
+    np.testing.assert_array_equal(short_run.decisions, b.decisions)
 
 
 def test_zero_radius_padding_changes_nothing():
@@ -87,3 +139,55 @@ def test_unknown_names_are_clear_errors():
         uavjax.optimize("scenario7", "ansga3-pps", pop_size=8, generations=2, runs=1)
     with pytest.raises(ValueError, match="valid names"):
         uavjax.optimize("scenario1", "nope", pop_size=8, generations=2, runs=1)
+
+
+# --------------------------------------------------------------------------- the other compositions
+
+TINY = dict(pop_size=12, generations=10, runs=2, seed=0)
+
+
+@pytest.fixture(scope="module")
+def tiny_runs():
+    """ANSGA-III-PPS-DE, ANSGA-III-PPS-KNEE and MS-PM, tiny, on scenario 2."""
+    return {name: uavjax.optimize("scenario2", name, **TINY)
+            for name in ("ansga3-pps-de", "ansga3-pps-knee", "ms-pm")}
+
+
+@pytest.mark.parametrize("name", ["ansga3-pps-de", "ansga3-pps-knee", "ms-pm"])
+def test_other_compositions_run_as_registered(tiny_runs, name):
+    res = tiny_runs[name]
+    sc = scenarios.get("scenario2")
+    # what they report is what the loop reference model says of their decisions
+    paths = np.asarray(UAVProblem(sc).to_paths(res.decisions)).reshape(-1, sc.n_waypoints, 3)
+    ref = [evaluate_one(p, sc, tie=2e-5) for p in paths]
+    ok = ~np.array([r[4] for r in ref])
+    assert ok.mean() > 0.8
+    np.testing.assert_allclose(res.cv.reshape(-1)[ok], np.array([r[1].sum() for r in ref])[ok],
+                               rtol=1e-4, atol=1e-5)
+    lo, hi = np.asarray(sc.lower), np.asarray(sc.upper)
+    x = res.decisions.reshape(2, TINY["pop_size"], -1, 3)
+    assert (x >= lo - 1e-6).all() and (x <= hi + 1e-6).all()
+    # the runs differ, and the two runs' populations are not copies of one member
+    assert not np.array_equal(res.decisions[0], res.decisions[1])
+    assert len(np.unique(res.decisions[0], axis=0)) > TINY["pop_size"] // 2
+    if name == "ms-pm":
+        # CMOEA-MS's stage rule: stage 2 needs a feasible share above 1/2, which a run
+        # without any feasible member never has (and never before 10 % of the budget)
+        stage, fr = res.history["stage"], res.history["feasible_ratio"]
+        assert set(np.unique(stage)) <= {1, 2}
+        assert (stage[fr <= 0.5] == 1).all()
+        assert "push" not in res.history
+    else:
+        # Table 3's PPS schedule: the change rate needs l = 20 generations, so within 10 the
+        # push stage lasts until T_c = 0.6 x 10 = 6, epsilon never relaxes, and from T_c on the
+        # selection is elitist: the feasible share never falls
+        push, eps, fr = (res.history[k] for k in ("push", "epsilon", "feasible_ratio"))
+        assert push[:, :5].all() and not push[:, 5:].any()
+        assert (eps == 0).all()
+        assert (np.diff(fr[:, 5:], axis=1) >= 0).all()
+
+
+def test_the_two_ablations_differ(tiny_runs):
+    # same seed, same sizes: DE/rand/1 and DE/best/1 around the knee make other children
+    a, b = tiny_runs["ansga3-pps-de"], tiny_runs["ansga3-pps-knee"]
+    assert (a.decisions != b.decisions).mean() > 0.5
