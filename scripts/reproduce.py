@@ -1062,6 +1062,9 @@ def _parse(argv: list[str] | None) -> argparse.Namespace:
                    help="comma list of tables to run: table4,table5,table6,table7,safe")
     p.add_argument("--readings", default=",".join(READINGS),
                    help="comma list of g3 readings: intended,literal-g3")
+    p.add_argument("--keys", default=None,
+                   help="comma list of configuration keys (READING__SCENARIO__ALGORITHM__MODEL) "
+                        "to keep of the selected tables, e.g. for a small smoke run")
     p.add_argument("--jobs", type=int, default=2,
                    help="worker processes, one configuration each (default 2: one per core)")
     p.add_argument("--resume", action="store_true", help="skip configurations already in OUT/runs/")
@@ -1079,10 +1082,15 @@ def _parse(argv: list[str] | None) -> argparse.Namespace:
     bad = [s for s in (a.only or []) if s not in tables_spec()]
     if bad:
         p.error(f"--only: unknown table {bad[0]!r}; valid: {', '.join(tables_spec())}")
+    a.keys = [s for s in (a.keys or "").split(",") if s] or None
     a.readings = [s for s in a.readings.split(",") if s]
     bad = [s for s in a.readings if s not in READINGS]
     if bad or not a.readings:
         p.error(f"--readings: valid: {', '.join(READINGS)}")
+    known = {c["key"] for c in configurations(a.only, a.readings)}
+    bad = [k for k in (a.keys or []) if k not in known]
+    if bad:
+        p.error(f"--keys: {bad[0]!r} is not a configuration of the selected tables and readings")
     return a
 
 
@@ -1114,7 +1122,8 @@ def main(argv: list[str] | None = None) -> int:
     started = time.strftime("%Y-%m-%dT%H:%M:%S%z")
     load0 = os.getloadavg()
     os.makedirs(args.out, exist_ok=True)
-    cfgs = configurations(args.only, args.readings)
+    cfgs = [c for c in configurations(args.only, args.readings)
+            if args.keys is None or c["key"] in args.keys]
     print(f"{len(cfgs)} configurations, {args.runs} runs x {args.generations} generations each, "
           f"{args.jobs} worker(s)", flush=True)
     want_fig9 = not args.no_figures and any(c["key"] == FIG9_KEY for c in cfgs)
