@@ -111,13 +111,13 @@ def test_replacement_rule_matches_platemo(pull):
         # deterministic offspring: a reflected, shrunk copy of the population
         return 0.5 * (pop.x[::-1] + jnp.array([0.55, 2.5]))
 
-    alg = make_pps(prob, n, 50, T=n, delta=1.0, nr=n, variation=variation)
-    s = alg.init(jax.random.PRNGKey(3))
+    alg = make_pps(prob, n, 50, T=n, neighbour_prob=1.0, nr=n, variation=variation)
+    s = alg.init(jax.random.PRNGKey(3), None)
     if pull:  # pretend the switch happened; the update then applies Formula 15 to eps = 2
-        s = s._replace(pps=s.pps._replace(push=jnp.bool_(False), epsilon=jnp.float32(2.0)))
+        s = s._replace(handler=s.handler._replace(push=jnp.bool_(False), epsilon=jnp.float32(2.0)))
     s1 = jax.jit(alg.step)(s, jax.random.PRNGKey(4))
-    assert bool(s1.pps.push) == (not pull)
-    xo = np.asarray(variation(None, s.pop, {}))
+    assert bool(s1.handler.push) == (not pull)
+    xo = np.asarray(variation(None, s.pop, None))
     off = prob.evaluate(jnp.asarray(xo))
     from uavjax.engine.refpoints import das_dennis
 
@@ -127,7 +127,7 @@ def test_replacement_rule_matches_platemo(pull):
     if pull:
         # the step computed the same epsilon, and it splits the population: the rule's
         # epsilon terms decide some replacements
-        assert float(s1.pps.epsilon) == pytest.approx(eps, rel=1e-6)
+        assert float(s1.handler.epsilon) == pytest.approx(eps, rel=1e-6)
         assert (cv0 <= eps).any() and (cv0 > eps).any(), (cv0, eps)
     x, f, cv, z = _np_generation(np.asarray(s.pop.x), np.asarray(s.pop.f), cv0,
                                  np.asarray(s.z), W, xo, np.asarray(off.f), np.asarray(off.cv),
