@@ -681,7 +681,7 @@ def figure9_snapshots(summary: dict[str, Any], sweep_hv: np.ndarray | None,
     run = int(summary["median_run"])
     keys = run_keys(seed, R)
     init_keys = jax.vmap(lambda k: jax.random.fold_in(k, 0x7FFFFFFF))(keys)
-    state = jax.jit(jax.vmap(alg.init))(init_keys)
+    state = jax.jit(jax.vmap(alg.init, in_axes=(0, None)))(init_keys, alg.data)
     snap = {0: np.asarray(jax.vmap(alg.population)(state).x)[run]}
     sw = (summary.get("switch_generation") or [-1] * R)[run]
     tc = int(math.ceil(0.6 * G))
