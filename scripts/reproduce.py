@@ -738,7 +738,8 @@ def _evaluator(reading: str, scenario: str, model: str):
     from uavjax.algorithms.uav import UAVProblem
 
     cfg = {"reading": reading, "scenario": scenario, "model": model}
-    return jax.jit(UAVProblem(_scenario(cfg)).evaluate)
+    problem = UAVProblem(_scenario(cfg))
+    return jax.jit(lambda x: problem.evaluate(x, problem.data))
 
 
 def _violations_text(row: dict[str, Any], out: str) -> str:
