@@ -17,7 +17,6 @@ from helpers import convergence_limit
 import uavjax
 from uavjax import metrics
 from uavjax.engine import benchmarks, registry
-from uavjax.engine.constraints import PPSParams
 from uavjax.engine.core import Problem
 from uavjax.engine.runner import run_algorithm
 
@@ -67,9 +66,8 @@ def _switching_problem():
 
 def test_generic_pps_switches_from_push_to_pull():
     gens, tau, tc = 40, 0.1, 24  # T_c = 0.6 x 40
-    params = PPSParams(generations=gens, l=5, delta=0.05, tau=tau, tc_ratio=0.6)
     res = uavjax.optimize(_switching_problem(), "ansga3-pps-generic", pop_size=12, generations=gens,
-                          runs=2, seed=0, pps_params=params)
+                          runs=2, seed=0, l=5, delta=0.05, tau=tau, tc_ratio=0.6)
     push, eps, fr = (res.history[k] for k in ("push", "epsilon", "feasible_ratio"))
     for r in range(2):
         switch = int(np.argmin(push[r]))  # index of the first pull-stage generation
