@@ -1,25 +1,17 @@
 """MOEA/D-PPS (PlatEMO PPS.m): replacement rule and archive against NumPy transcriptions,
 convergence on ZDT1 and CONSTR, determinism and vmap equivalence.
 
-Convergence thresholds, from pymoo 0.6.2 on the same budget (N = 40, 100 generations,
-10 seeds; IGD against the analytic fronts of ``uavjax.engine.benchmarks``):
-
-* ZDT1 (n_var = 10): pymoo ``MOEAD(das-dennis(2, 39), n_neighbors=4,
-  prob_neighbor_mating=0.9)`` median 0.0187 (worst 0.107); NSGA-II median 0.0120.
-  Ours (10 seeds, measured when writing this): median 0.0285, worst 0.045.
-* CONSTR: pymoo's MOEAD refuses constraints; NSGA-II median 0.0494 (worst 0.052).
-  Ours: median 0.066, worst 0.090 (Tchebycheff weights without normalisation spread
-  unevenly over CONSTR's badly scaled front, f2 in [1, 9]).
-
-We require the mean over 3 runs to stay below 0.05 (ZDT1) and 0.10 (CONSTR): within about
-twice the pymoo references, while a random population scores above 1.
+Convergence limits: twice the median IGD of a pymoo 0.6 algorithm on the same budget
+(N = 40, 100 generations, 10 seeds): MOEAD on ZDT1, NSGA-II on CONSTR (pymoo's MOEAD refuses
+constraints), measured by ``scripts/thresholds.py`` (``results/thresholds/thresholds.md``).
+The median of 3 runs must stay below it.
 """
 
 import jax
 import jax.numpy as jnp
 import numpy as np
 import pytest
-from helpers import igd, scan_runner
+from helpers import convergence_limit, igd, scan_runner
 
 from uavjax.engine import benchmarks
 from uavjax.engine.core import Population
@@ -49,7 +41,7 @@ def test_zdt1_converges(zdt1_runs):
     _, _, pops, recs = zdt1_runs
     front = benchmarks.zdt1_front()
     igds = [igd(np.asarray(pops.f[r]), front) for r in range(3)]
-    assert np.mean(igds) < 0.05, igds
+    assert np.median(igds) < convergence_limit("test_moead::zdt1"), igds
     assert (np.asarray(recs["archive_size"][:, -1]) == 40).all()
 
 
@@ -59,7 +51,7 @@ def test_constr_converges_and_pps_runs_its_stages(constr_runs):
     cv = np.asarray(pops.cv)
     assert (cv <= 0).all()  # the archive is full of feasible members
     igds = [igd(np.asarray(pops.f[r]), front) for r in range(3)]
-    assert np.mean(igds) < 0.10, igds
+    assert np.median(igds) < convergence_limit("test_moead::constr"), igds
     push = np.asarray(recs["push"])
     eps = np.asarray(recs["epsilon"])
     for r in range(3):
@@ -102,6 +94,14 @@ def _np_generation(x0, f0, cv0, z0, W, xo, fo, cvo, push, eps, nr):
     return x, f, cv, z
 
 
+def _np_epsilon(cv, eps_prev, tau=0.05, alpha=0.95):
+    """PlatEMO PPS.m's epsilon update in the pull stage, one generation after a switch that set
+    ``epsilon(0) = 0`` (so the ramp branch gives 0): ``(1 - tao) epsilon`` while the feasible
+    share is below ``alpha``. ``tao = 0.05`` and ``alpha = 0.95`` are PPS.m's constants."""
+    rf = np.mean(cv <= 0)
+    return (1 - tau) * eps_prev if rf < alpha else 0.0
+
+
 @pytest.mark.parametrize("pull", [False, True])
 def test_replacement_rule_matches_platemo(pull):
     prob = benchmarks.constr()
@@ -122,9 +122,16 @@ def test_replacement_rule_matches_platemo(pull):
     from uavjax.engine.refpoints import das_dennis
 
     W = das_dennis(n, 2)[0]
-    x, f, cv, z = _np_generation(np.asarray(s.pop.x), np.asarray(s.pop.f), np.asarray(s.pop.cv),
+    cv0 = np.asarray(s.pop.cv)
+    eps = _np_epsilon(cv0, 2.0) if pull else 0.0
+    if pull:
+        # the step computed the same epsilon, and it splits the population: the rule's
+        # epsilon terms decide some replacements
+        assert float(s1.handler.epsilon) == pytest.approx(eps, rel=1e-6)
+        assert (cv0 <= eps).any() and (cv0 > eps).any(), (cv0, eps)
+    x, f, cv, z = _np_generation(np.asarray(s.pop.x), np.asarray(s.pop.f), cv0,
                                  np.asarray(s.z), W, xo, np.asarray(off.f), np.asarray(off.cv),
-                                 not pull, float(s1.handler.epsilon), n)
+                                 not pull, eps, n)
     np.testing.assert_allclose(np.asarray(s1.pop.x), x, rtol=1e-6)
     np.testing.assert_allclose(np.asarray(s1.pop.cv), cv, rtol=1e-6)
     np.testing.assert_allclose(np.asarray(s1.z), z, rtol=1e-6)
