@@ -152,8 +152,9 @@ TINY = dict(pop_size=12, generations=10, runs=2, seed=0)
 
 @pytest.fixture(scope="module")
 def tiny_runs():
-    """ANSGA-III-PPS-DE, ANSGA-III-PPS-KNEE and MS-PM, tiny, on scenario 2."""
-    return {name: uavjax.optimize("scenario2", name, **TINY)
+    """ANSGA-III-PPS-DE, ANSGA-III-PPS-KNEE and MS-PM, tiny, on scenario 2 (paper model, as in
+    the reproduction)."""
+    return {name: uavjax.optimize("scenario2", name, constraint_model="paper", **TINY)
             for name in ("ansga3-pps-de", "ansga3-pps-knee", "ms-pm")}
 
 
