@@ -351,8 +351,9 @@ def worker_scale(pop: int, runs: int, gens: int, cap: int) -> None:
         alg = registry.build("ansga3-pps", prob, pop, gens)
         keys = run_keys(0, runs)
         t0 = time.perf_counter()
-        state = jax.eval_shape(jax.vmap(alg.init), keys)
-        step_c = jax.jit(jax.vmap(alg.step)).lower(state, keys).compile()
+        state = jax.eval_shape(jax.vmap(alg.init, in_axes=(0, None)), keys, alg.data)
+        step_c = jax.jit(jax.vmap(alg.step, in_axes=(0, 0, None))).lower(
+            state, keys, alg.data).compile()
         ma = step_c.memory_analysis()
         emit(event="step_compiled", compile_s=time.perf_counter() - t0,
              temp_mb=None if ma is None else ma.temp_size_in_bytes / 2**20,

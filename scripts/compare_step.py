@@ -39,8 +39,16 @@ def load(path: str, scenario: str, algorithm: str, runs: int, warm: int):
     prob = UAVProblem(scenarios.get(scenario))
     alg = registry.build(algorithm, prob, 100, 500)
     keys = run_keys(0, runs)
-    step = jax.jit(jax.vmap(alg.step))
-    state = jax.jit(jax.vmap(alg.init))(keys)
+    if hasattr(alg, "data"):  # the problem's data is an argument of init and step
+        data = alg.data
+        step_d = jax.jit(jax.vmap(alg.step, in_axes=(0, 0, None)))
+        state = jax.jit(jax.vmap(alg.init, in_axes=(0, None)))(keys, data)
+
+        def step(state, keys):
+            return step_d(state, keys, data)
+    else:  # a package from before that change
+        step = jax.jit(jax.vmap(alg.step))
+        state = jax.jit(jax.vmap(alg.init))(keys)
     for i in range(warm):
         state = step(state, jax.vmap(lambda k, i=i: jax.random.fold_in(k, i))(keys))
     jax.block_until_ready(step(state, keys))
