@@ -156,7 +156,7 @@ def run_config(cfg: dict[str, str], runs: int, generations: int, pop_size: int, 
     label = f"{cfg['reading']}/{cfg['scenario']}/{cfg['algorithm']}/{cfg['model']}"
     progress = Progress(label) if bar else None
     res = optimize(problem, cfg["algorithm"], pop_size=pop_size, generations=generations,
-                   runs=runs, seed=seed, progress=progress)
+                   runs=runs, seed=seed, progress=progress, init="paper")
     t_an = time.perf_counter()
     info = analyse(res, problem)
     analyse_s = time.perf_counter() - t_an

@@ -48,6 +48,21 @@ def as_problem(problem: Any, constraint_model: str | None = None) -> Problem:
     )
 
 
+def with_init(problem: Problem, init: str, pop_size: int) -> Problem:
+    """``problem`` with the initial population ``init`` (``"seeded"`` or ``"paper"``) for a
+    population of ``pop_size``; a generic (non-UAV) problem is returned as it is."""
+    from uavjax.algorithms import seeding
+    from uavjax.algorithms.uav import UAVProblem
+
+    if init not in seeding.INITS:
+        raise ValueError(f"init must be one of {', '.join(seeding.INITS)}, got {init!r}")
+    if not isinstance(problem, UAVProblem):
+        return problem
+    if init == "seeded":
+        return seeding.seeded(problem, pop_size)
+    return problem if problem.seeds is None else problem.with_seeds(None)
+
+
 def optimize(
     problem: Any,
     algorithm: str | None = None,
@@ -63,6 +78,7 @@ def optimize(
     resume: bool = False,
     constraint_model: str | None = None,
     keys: Any = None,
+    init: str = "seeded",
     **options: Any,
 ) -> Result:
     """Run ``runs`` independent runs of ``algorithm`` on ``problem``, vmapped, in one compile.
@@ -82,6 +98,10 @@ def optimize(
       constraint_model: ``"paper"`` or ``"safe"`` for a scenario (overrides the scenario's).
       keys: explicit per-run keys ``(runs, 2)``, e.g. a slice of
         ``uavjax.engine.runner.run_keys(seed, total)`` when hosts split one sweep.
+      init: initial population of a scenario: ``"seeded"`` (default: a few members from
+        geometric routes around the zones, :mod:`uavjax.algorithms.seeding`, the rest as the
+        paper draws them) or ``"paper"`` (uniform in the box, Shen et al.). A generic
+        problem has no map: both give the uniform sample.
       **options: algorithm options (e.g. ``F``, ``local_rate``, ``tc_ratio``).
     """
     prob = as_problem(problem, constraint_model)
@@ -95,11 +115,13 @@ def optimize(
             raise ValueError(f"{label} must be an integer >= {low}, got {value!r}")
     if hv_ref == "auto":
         hv_ref = HV_REF if is_uav else None
+    prob = with_init(prob, init, pop_size)
     alg = registry.build(algorithm, prob, pop_size, generations, **options)
     settings = {"problem": prob.name, "pop_size": pop_size, "options": options}
     if is_uav:
         scen = prob.scenario
-        settings.update(constraint_model=scen.constraint_model, literal_g3=scen.literal_g3)
+        settings.update(constraint_model=scen.constraint_model, literal_g3=scen.literal_g3,
+                        init=init, seeds=0 if prob.seeds is None else int(prob.seeds.shape[0]))
     return run_algorithm(alg, generations, runs, seed, keys=keys, hv_ref=hv_ref, progress=progress,
                          chunk=chunk, checkpoint_dir=checkpoint_dir, resume=resume,
                          settings=settings, problem=prob)

@@ -25,7 +25,8 @@ import numpy as np
 from uavjax.scenarios import Scenario
 from uavjax.terrain import AnalyticTerrain, GridTerrain
 
-__all__ = ["Route", "height_np", "inflated_radii", "routes", "route_path", "geometric_paths"]
+__all__ = ["Route", "height_np", "inflated_radii", "routes", "fitted_routes", "route_path",
+           "geometric_paths"]
 
 # Relative tolerance of the tangency tests (a tangent touches its own discs exactly).
 _TOL = 1e-7
@@ -117,7 +118,8 @@ class _Graph:
 
     def orient(self, pid, d):
         xy, disc, _ = self.pts[pid]
-        return 1 if float(np.cross(xy - self.c[disc], d)) > 0 else -1
+        v = xy - self.c[disc]
+        return 1 if float(v[0] * d[1] - v[1] * d[0]) > 0 else -1
 
     def add_tangent(self, p, pid_p, q, pid_q):
         """Both directions of the straight edge ``p -> q`` if it is clear and in the box."""
@@ -375,15 +377,13 @@ def route_path(scenario: Scenario, route: Route, margin: float = 0.1) -> np.ndar
     return path
 
 
-def geometric_paths(scenario: Scenario, k: int, margins: tuple[float, ...] = (0.1,),
-                    zone_margin: float = 0.5) -> list[np.ndarray]:
-    """Paths ``(N_w, 3)`` along up to ``k`` shortest distinct routes, each flown at every
-    altitude ``margin`` (shortest route first); routes that cannot fly below ``Z_max`` are
-    left out.
+def fitted_routes(scenario: Scenario, k: int, zone_margin: float = 0.5) -> list[Route]:
+    """Up to ``k`` shortest distinct routes, each found with a disc inflation that fits its
+    own waypoint spacing (shortest first).
 
-    The disc inflation depends on the distance between waypoints, which depends on the
-    route's length: a route is kept only when its waypoints are no farther apart than the
-    inflation assumed; longer routes are searched again with a larger inflation.
+    The inflation depends on the distance between waypoints, which depends on the route's
+    length: a route is kept only when its waypoints are no farther apart than the inflation
+    assumed; longer routes are searched again with a larger inflation.
     """
     n_seg = scenario.n_waypoints - 1
     first = routes(scenario, 1, margin=zone_margin)
@@ -403,9 +403,18 @@ def geometric_paths(scenario: Scenario, k: int, margins: tuple[float, ...] = (0.
         if len(kept) >= k or not longer:
             break
         chord = 1.02 * min(longer)
+    return sorted(kept.values(), key=lambda r: r.length)[:k]
+
+
+def geometric_paths(scenario: Scenario, k: int, margins: tuple[float, ...] = (0.1,),
+                    zone_margin: float = 0.5) -> list[np.ndarray]:
+    """Paths ``(N_w, 3)`` along up to ``k`` routes of :func:`fitted_routes`, the first
+    ``margin`` for every route, then the next (margin-major order); a route that cannot fly
+    at a margin (``Z_max``, ``L_min``, ``L_max``) is left out there."""
+    rts = fitted_routes(scenario, k, zone_margin)
     out = []
-    for rt in sorted(kept.values(), key=lambda r: r.length)[:k]:
-        for m in margins:
+    for m in margins:
+        for rt in rts:
             p = route_path(scenario, rt, m)
             if p is not None:
                 out.append(p)

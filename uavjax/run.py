@@ -272,6 +272,8 @@ def _parse_args(argv: list[str] | None) -> argparse.Namespace:
     p.add_argument("--pick", default="knee", help="which member to export: 'knee' or a front index (0 = lowest f1)")
     p.add_argument("--force", action="store_true", help="export even a path that certify rejects")
     p.add_argument("--polish", action="store_true", help="refine the chosen path with optax")
+    p.add_argument("--paper-init", action="store_true",
+                   help="the paper's initial population (uniform in the box), without the seeds from geometric routes")
     p.add_argument("--resume", default=None, metavar="DIR", help="continue an interrupted sweep from DIR")
     p.add_argument("--chunk", type=int, default=50, help="generations between checkpoints")
     p.add_argument("--local-rate", type=float, default=None,
@@ -373,7 +375,8 @@ def _main(argv: list[str] | None) -> int:
         result = optimize(problem, args.algorithm, pop_size=args.pop_size,
                           generations=args.generations, runs=args.runs, seed=args.seed,
                           progress=bar if not args.quiet else None, chunk=args.chunk,
-                          checkpoint_dir=out, resume=bool(args.resume), **extra)
+                          checkpoint_dir=out, resume=bool(args.resume),
+                          init="paper" if args.paper_init else "seeded", **extra)
     except (FileNotFoundError, ValueError) as e:
         if args.resume:  # nothing to resume, or a checkpoint of other settings
             raise UsageError(f"--resume {out}: {e}") from None

@@ -20,6 +20,7 @@ name                 selection    constraint handling   offspring
 from __future__ import annotations
 
 import dataclasses
+from typing import NamedTuple
 
 import jax
 import jax.numpy as jnp
@@ -60,6 +61,14 @@ def _pad_zones(scenario: Scenario, count: int) -> Scenario:
     return dataclasses.replace(scenario, zones_xy=xy, zones_r=r)
 
 
+class Seeded(NamedTuple):
+    """The data of a seeded UAV problem: the (zone-padded) scenario and the seed decisions
+    ``(k, D)`` that replace the first ``k`` members of the initial sample."""
+
+    scenario: Scenario
+    seeds: jax.Array
+
+
 class UAVProblem(Problem):
     """The path-planning problem of a scenario: the free waypoints' coordinates as decisions.
 
@@ -70,28 +79,59 @@ class UAVProblem(Problem):
     The scenario is the problem's ``data``: the compiled loop takes it as an argument, so the
     paper's three scenarios (zones padded to a common count with zero-radius zones, which no
     point is ever inside) share one compiled program per algorithm.
+
+    ``seeds``: optional paths ``(k, N_w, 3)`` (start and end included) that replace the first
+    ``k`` members of the initial sample (:mod:`uavjax.algorithms.seeding`); they are data
+    too, so seeded maps of one structure share a compiled program.
     """
 
-    def __init__(self, scenario: Scenario, pad_zones: int = PAD_ZONES) -> None:
+    def __init__(self, scenario: Scenario, pad_zones: int = PAD_ZONES, seeds=None) -> None:
         self.original_scenario = scenario
+        self.pad_zones = pad_zones
         padded = _pad_zones(scenario, pad_zones)
         lower, upper = uav_paths.bounds(scenario)
+        data = padded
+        if seeds is not None:
+            x = uav_paths.to_decisions(jnp.asarray(seeds, jnp.float32))
+            data = Seeded(padded, jnp.clip(x, jnp.asarray(lower), jnp.asarray(upper)))
 
-        def evaluate(x, scen):
+        def evaluate(x, data):
+            scen = data.scenario if isinstance(data, Seeded) else data
             ev = uav_problem.evaluate(uav_paths.to_path(x, scen), scen)
             aux = {"seg_terrain": ev.segment_terrain, "seg_nofly": ev.segment_nofly}
             return ev.objectives, ev.constraints, aux
 
-        super().__init__(evaluate, lower, upper, name=scenario.name, data=padded)
+        super().__init__(evaluate, lower, upper, name=scenario.name, data=data)
         # The code depends only on the scenario's structure (static fields, array shapes);
         # the runner reuses a compiled sweep across scenarios that share it.
-        leaves, treedef = jax.tree_util.tree_flatten(dataclasses.replace(padded, name=""))
+        unnamed = (dataclasses.replace(padded, name=""),
+                   None if seeds is None else data.seeds)
+        leaves, treedef = jax.tree_util.tree_flatten(unnamed)
         self.cache_key = ("uav", treedef, tuple((a.shape, str(a.dtype)) for a in leaves))
 
     @property
     def scenario(self) -> Scenario:
         """The (zone-padded) scenario; inside the compiled loop, its traced argument."""
-        return self.data
+        return self.data.scenario if isinstance(self.data, Seeded) else self.data
+
+    @property
+    def seeds(self):
+        """Seed decisions ``(k, D)``, or ``None`` for the paper's initial sample."""
+        return self.data.seeds if isinstance(self.data, Seeded) else None
+
+    def with_seeds(self, seeds) -> UAVProblem:
+        """The same problem with seed paths ``(k, N_w, 3)`` (``None``: without seeds)."""
+        return UAVProblem(self.original_scenario, self.pad_zones, seeds=seeds)
+
+    def sample(self, key, n):
+        """The paper's uniform sample of ``n`` members, its first ``k`` replaced by the seeds
+        (the other members are exactly the unseeded sample)."""
+        x = super().sample(key, n)
+        seeds = self.seeds
+        if seeds is None:
+            return x
+        k = min(int(seeds.shape[0]), n)
+        return x.at[:k].set(seeds[:k])
 
     def to_paths(self, decisions):
         """Decisions ``(..., D)`` -> paths ``(..., N_w, 3)``, start and end included."""
