@@ -66,22 +66,10 @@ def _first_front(f, cv):
 
 
 def _certified(paths, scen):
-    """certify on ``paths (B, N_w, 3)``; paths with a segment beyond L_max fail without the
-    terrain check (it would need points far apart), and the spacing is chosen <= 0.1 so that
-    every call has one point count (one compile)."""
+    """certify on ``paths (B, N_w, 3)``."""
     from uavjax import problem
 
-    seg = np.linalg.norm(np.diff(paths, axis=1), axis=-1)
-    ok_len = seg.max(-1) <= float(scen.l_max) * (1 + 1e-5)
-    out = np.zeros(len(paths), bool)
-    if ok_len.any():
-        n = math.ceil(float(scen.l_max) / 0.1) + 1
-        spacing = float(seg[ok_len].max()) / (n - 0.5)
-        todo = paths[ok_len]
-        # one batch size too (the last path repeated), for the same reason
-        batch = np.concatenate([todo, np.repeat(todo[-1:], POP - len(todo), axis=0)])
-        out[ok_len] = problem.certify(batch, scen, spacing=spacing).certified[:len(todo)]
-    return out
+    return np.asarray(problem.certify(paths, scen).certified, bool).reshape(len(paths))
 
 
 def analyse_runs(res, prob, scen, seed_feasible: bool, seed_time: float) -> list[dict]:

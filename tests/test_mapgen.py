@@ -66,9 +66,7 @@ def test_witness_is_certified_and_feasible(k):
         assert lo <= scen.zones_r.shape[0] <= hi
         assert s.n_peaks[0] <= scen.terrain.h.shape[0] <= s.n_peaks[1]
         pad = _padded(scen)
-        # certify at a spacing <= 0.1 that gives every path of these settings one point count
-        seg_max = float(np.max(np.linalg.norm(np.diff(w, axis=0), axis=1)))
-        cert = problem.certify(w, pad, spacing=seg_max / 450.5)
+        cert = problem.certify(w, scen)
         assert bool(cert.certified), cert.reasons()
         assert float(_cv(jnp.asarray(w, jnp.float32), pad)) == 0.0
         # independent of both: dense points stay outside every zone and h_min above ground

@@ -269,22 +269,16 @@ _cv_jit = jax.jit(_cv)
 
 def check_path(path: np.ndarray, scenario: Scenario) -> bool:
     """``path`` passes :func:`~uavjax.problem.certify` and has zero violation under the
-    scenario's own model (the safe model for generated maps).
-
-    The terrain check uses a spacing of at most 0.1 (certify's default) chosen so that every
-    path of the scenario gets the same number of check points; with the padding above, the
-    check compiles once for all maps of the same ``N_w`` and ``L_max``.
-    """
+    scenario's own model (the safe model for generated maps). The model is evaluated on the
+    scenario padded to fixed zone and peak counts, so that it compiles once for all maps of
+    the same ``N_w``."""
     from uavjax import problem
 
+    path = np.asarray(path, np.float64)[None]
+    if not bool(problem.certify(path, scenario).certified[0]):
+        return False
     # The name is static (a compile key) and means nothing to the check.
     padded = pad_peaks(pad_zones(scenario, _CHECK_ZONES), _CHECK_PEAKS).replace(name="")
-    path = np.asarray(path, np.float64)[None]
-    seg_max = float(np.max(np.linalg.norm(np.diff(path[0], axis=0), axis=1)))
-    n = math.ceil(max(float(scenario.l_max), seg_max) / 0.1) + 1
-    cert = problem.certify(path, padded, spacing=seg_max / (n - 0.5))
-    if not bool(cert.certified[0]):
-        return False
     return float(np.asarray(_cv_jit(jnp.asarray(path, jnp.float32), padded))[0]) == 0.0
 
 
