@@ -302,6 +302,7 @@ def main(argv=None) -> int:
                                             "attempts": m.attempts})
             runs = args.runs
         entry[init] = run_config(mapgen.pad_peaks(scen, PAD_PEAKS), init, runs, args.generations, args.seed)
+        entry[init]["commit"] = data["env"]["commit"]
         cost[init] = time.perf_counter() - t0 - entry[init]["compile_s"]
         solved = sum(r["solved"] for r in entry[init]["runs"])
         print(f"{kind}/{name}/{init}: {solved}/{runs} solved, HV {np.mean([r['hv'] for r in entry[init]['runs']]):.4f}, "

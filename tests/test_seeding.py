@@ -89,6 +89,13 @@ def test_seeds_are_data_maps_of_one_structure_share_the_compiled_program():
     assert pa.cache_key != UAVProblem(a).cache_key
 
 
+def test_clear_straight_line_gets_no_seeds():
+    scen1 = scenarios.get("scenario1", constraint_model="safe")
+    assert seeding.seed_paths(scen1, 8).shape == (0, 20, 3)
+    prob = UAVProblem(scen1)
+    assert with_init(prob, "seeded", 100) is prob
+
+
 def test_no_route_no_seeds_and_generic_problems_untouched(scen3):
     walled = scen3.replace(
         zones_xy=jnp.asarray([[150.0, y] for y in range(0, 301, 40)], jnp.float32),

@@ -1,7 +1,8 @@
 """An initial population that knows the map (beyond the paper).
 
-The paper draws every initial member uniformly in the box. Seeding replaces the first ``k``
-members (:data:`SHARE` of the population, at least one) with geometric paths: the shortest
+The paper draws every initial member uniformly in the box. Where the no-fly zones block the
+straight line from start to end, seeding replaces the first ``k`` members (:data:`SHARE` of
+the population, at least one) with geometric paths: the shortest
 routes around the no-fly zones in distinct homotopy classes (passing zone chains on different
 sides, :func:`uavjax.routes.fitted_routes`), resampled to ``N_w`` waypoints, flown
 ``h_min + margin`` above the highest ground under each segment. The rest of the population
@@ -41,16 +42,28 @@ def seed_count(pop_size: int, share: float = SHARE) -> int:
 
 
 def seed_paths(scenario: Scenario, k: int, margins: tuple[float, ...] = MARGINS) -> np.ndarray:
-    """``(k, N_w, 3)`` seed paths (float32), or ``(0, N_w, 3)`` when no route exists.
+    """``(k, N_w, 3)`` seed paths (float32), or ``(0, N_w, 3)`` when no route exists or
+    when the straight line from start to end is clear of every (inflated) zone.
+
+    A clear straight line needs no teaching, and seeding it does harm: on scenario1 (no
+    zones) eight copies of the straight line pulled every run to f1 = 1.001 with a mean
+    clearance of about 0.69, against about 0.57 at f1 = 1.004 from the paper's sample
+    (3 runs x 300 generations each, HV 0.627 against 0.632).
 
     Routes first by length at the lowest margin, then at higher margins; when there are
     fewer than ``k`` such paths they are repeated in that order (a fixed ``k`` keeps the
     compiled shapes fixed).
     """
     n_w = scenario.n_waypoints
+    none = np.zeros((0, n_w, 3), np.float32)
+    start = np.asarray(scenario.start, np.float64)[:2]
+    end = np.asarray(scenario.end, np.float64)[:2]
+    shortest = routes.fitted_routes(scenario, 1)
+    if not shortest or shortest[0].length <= np.linalg.norm(end - start) * (1 + 1e-9):
+        return none  # no route, or the straight line is clear: nothing to teach
     paths = routes.geometric_paths(scenario, k, margins=tuple(margins))[:k]
     if not paths:
-        return np.zeros((0, n_w, 3), np.float32)
+        return none
     idx = np.arange(k) % len(paths)
     return np.stack([paths[i] for i in idx]).astype(np.float32)
 
