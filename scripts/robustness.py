@@ -206,6 +206,10 @@ def summary_md(data: dict) -> str:
                 R = len(m["seeded"]["runs"])
                 lines.append(f"| {name} | {hs[0]:.4f} | {hs[1]:.4f} | {ns[0]}/{R} | {ns[1]}/{R} |")
         lines.append("")
+    commits = sorted({v.get("commit", "unknown") for table in (maps, data["paper"])
+                      for m in table.values() for k, v in m.items() if k in INITS})
+    lines += [f"Configurations were run by commit(s): {', '.join(commits)} (per configuration in "
+              "robustness.json).", ""]
     if data.get("note"):
         lines += [data["note"], ""]
     return "\n".join(lines)
@@ -239,6 +243,7 @@ def parse_args(argv=None):
     p.add_argument("--deadline", default=None, metavar="HH:MM",
                    help="UTC time after which no configuration is started that would not end by then")
     p.add_argument("--resume", action="store_true")
+    p.add_argument("--summary-only", action="store_true", help="rewrite summary.md from the JSON")
     return p.parse_args(argv)
 
 
@@ -261,6 +266,12 @@ def main(argv=None) -> int:
         return 2
     os.makedirs(args.out, exist_ok=True)
     path = os.path.join(args.out, "robustness.json")
+    if args.summary_only:
+        with open(path) as fh:
+            data = json.load(fh)
+        with open(os.path.join(args.out, "summary.md"), "w") as fh:
+            fh.write(summary_md(data))
+        return 0
     now = datetime.datetime.now(datetime.UTC).strftime("%Y-%m-%d %H:%M UTC")
     data = {"command": "python " + " ".join(sys.argv), "args": vars(args), "started": now,
             "env": environment(), "settings": repr(settings()),
