@@ -209,7 +209,9 @@ def data_fingerprint(data: Any) -> str | None:
 
     import jax
 
-    if dataclasses.is_dataclass(data) and hasattr(data, "name"):
+    if hasattr(data, "seeds") and hasattr(data, "scenario"):  # a seeded problem's data
+        data = (dataclasses.replace(data.scenario, name=""), data.seeds)
+    elif dataclasses.is_dataclass(data) and hasattr(data, "name"):
         data = dataclasses.replace(data, name="")
     leaves, treedef = jax.tree_util.tree_flatten(data)
     h = hashlib.sha256(str(treedef).encode())
@@ -245,6 +247,21 @@ def check_paths(paths: Any, scenario: Any, field: str = "paths") -> np.ndarray:
     return a.astype(np.float32)
 
 
+def with_init(problem: Problem, init: str, pop_size: int) -> Problem:
+    """``problem`` with the initial population ``init`` (``"seeded"`` or ``"paper"``) for a
+    population of ``pop_size``; a generic (non-UAV) problem is returned as it is."""
+    from uavjax.algorithms import seeding
+    from uavjax.algorithms.uav import UAVProblem
+
+    if init not in seeding.INITS:
+        raise ValueError(f"init must be one of {', '.join(seeding.INITS)}, got {init!r}")
+    if not isinstance(problem, UAVProblem):
+        return problem
+    if init == "seeded":
+        return seeding.seeded(problem, pop_size)
+    return problem if problem.seeds is None else problem.with_seeds(None)
+
+
 def optimize(
     problem: Any,
     algorithm: str | None = None,
@@ -260,6 +277,7 @@ def optimize(
     resume: bool = False,
     constraint_model: str | None = None,
     keys: Any = None,
+    init: str = "seeded",
     **options: Any,
 ) -> Result:
     """Run ``runs`` independent runs of ``algorithm`` on ``problem``, vmapped, in one compile.
@@ -283,6 +301,10 @@ def optimize(
         ``"safe"`` (see :func:`as_problem`).
       keys: explicit per-run keys ``(runs, 2)``, e.g. a slice of
         ``uavjax.engine.runner.run_keys(seed, total)`` when hosts split one sweep.
+      init: initial population of a scenario: ``"seeded"`` (default: a few members from
+        geometric routes around the zones, :mod:`uavjax.algorithms.seeding`, the rest as the
+        paper draws them) or ``"paper"`` (uniform in the box, Shen et al.). A generic
+        problem has no map: both give the uniform sample.
       **options: algorithm options (e.g. ``F``, ``local_rate``, ``tc_ratio``).
 
     Raises:
@@ -298,6 +320,7 @@ def optimize(
         algorithm = "ansga3-pps" if is_uav else "nsga3"
     if hv_ref == "auto":
         hv_ref = HV_REF if is_uav else None
+    prob = with_init(prob, init, pop_size)
     alg = registry.build(algorithm, prob, pop_size, generations, **options)
     settings = {"problem": prob.name, "pop_size": pop_size, "options": options}
     fp = data_fingerprint(prob.data)
@@ -305,7 +328,8 @@ def optimize(
         settings["data_fingerprint"] = fp
     if is_uav:
         scen = prob.scenario
-        settings.update(constraint_model=scen.constraint_model, literal_g3=scen.literal_g3)
+        settings.update(constraint_model=scen.constraint_model, literal_g3=scen.literal_g3,
+                        init=init, seeds=0 if prob.seeds is None else int(prob.seeds.shape[0]))
     return run_algorithm(alg, generations, runs, seed, keys=keys, hv_ref=hv_ref, progress=progress,
                          chunk=chunk, checkpoint_dir=checkpoint_dir, resume=resume,
                          settings=settings, problem=prob)

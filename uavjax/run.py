@@ -117,6 +117,9 @@ def build_parser() -> argparse.ArgumentParser:
                    help="with no certified member, use the feasible front instead, and export even "
                         "a path that certify rejects (each file then carries a warning)")
     p.add_argument("--polish", action="store_true", help="refine the chosen path with optax")
+    p.add_argument("--paper-init", action="store_true",
+                   help="the paper's initial population (uniform in the box), without the seeds "
+                        "from geometric routes around the zones")
     p.add_argument("--html", action="store_true",
                    help="write an interactive 3-D view of the chosen path (needs the geo extra)")
     p.add_argument("--resume", default=None, metavar="DIR", help=_RESUME_HELP)
@@ -329,7 +332,8 @@ def _run(args, scen, folder: RunFolder, formats: list[str], argv: list[str]) -> 
         result = optimize(problem, args.algorithm, pop_size=args.pop_size,
                           generations=args.generations, runs=args.runs, seed=args.seed,
                           progress=bar if not args.quiet else None, chunk=args.chunk,
-                          checkpoint_dir=folder.partial, resume=t0 > 0, **extra)
+                          checkpoint_dir=folder.partial, resume=t0 > 0,
+                          init="paper" if args.paper_init else "seeded", **extra)
     except (FileNotFoundError, ValueError) as e:
         if args.resume:  # a checkpoint of other settings
             raise UsageError(f"--resume {folder.out}: {e}") from None
