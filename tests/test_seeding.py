@@ -32,7 +32,7 @@ def populations(scen3):
                         ("paper", with_init(with_init(base, "seeded", POP), "paper", POP)),
                         ("plain", base)):
         alg = registry.build("ansga3-pps", prob, POP, 10)
-        out[label] = (prob, alg.population(jax.jit(alg.init)(key)))
+        out[label] = (prob, alg.population(jax.jit(alg.init)(key, alg.data)))
     return out
 
 
