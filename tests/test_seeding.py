@@ -5,6 +5,7 @@ import jax.numpy as jnp
 import numpy as np
 import pytest
 
+import uavjax
 from uavjax import mapgen, problem, routes, scenarios
 from uavjax.algorithms import seeding
 from uavjax.algorithms.uav import UAVProblem
@@ -106,3 +107,15 @@ def test_no_route_no_seeds_and_generic_problems_untouched(scen3):
     assert with_init(generic, "seeded", 10) is generic
     with pytest.raises(ValueError, match="init must be one of seeded, paper, got 'uniform'"):
         with_init(prob, "uniform", 10)
+
+
+def test_a_seeded_sweep_steps_and_keeps_a_certified_member():
+    # The seeds travel with the scenario as the problem's data through the compiled loop;
+    # the variation must find the scenario inside that data (a regression: it once did not).
+    res = uavjax.optimize("scenario3", "ansga3-pps", pop_size=12, generations=2, runs=1, seed=0)
+    assert res.settings["init"] == "seeded" and res.settings["seeds"] > 0
+    feasible = np.asarray(res.cv[0]) == 0
+    assert feasible.any()  # elitism keeps the feasible seeds
+    prob = UAVProblem(scenarios.get("scenario3", "safe"))
+    paths = np.asarray(prob.to_paths(res.decisions[0][feasible]))
+    assert problem.certify(paths, prob.scenario).certified.all()

@@ -67,6 +67,11 @@ class Seeded(NamedTuple):
     seeds: jax.Array
 
 
+def scenario_of(data) -> Scenario:
+    """The scenario inside a UAV problem's data (a seeded problem's data also holds seeds)."""
+    return data.scenario if isinstance(data, Seeded) else data
+
+
 class UAVProblem(Problem):
     """The path-planning problem of a scenario: the free waypoints' coordinates as decisions.
 
@@ -94,7 +99,7 @@ class UAVProblem(Problem):
             data = Seeded(padded, jnp.clip(x, jnp.asarray(lower), jnp.asarray(upper)))
 
         def evaluate(x, data):
-            scen = data.scenario if isinstance(data, Seeded) else data
+            scen = scenario_of(data)
             ev = uav_problem.evaluate(uav_paths.to_path(x, scen), scen)
             aux = {"segment_terrain": ev.segment_terrain, "segment_nofly": ev.segment_nofly}
             return ev.objectives, ev.constraints, aux
@@ -110,7 +115,7 @@ class UAVProblem(Problem):
     @property
     def scenario(self) -> Scenario:
         """The (zone-padded) scenario; inside the compiled loop, its traced argument."""
-        return self.data.scenario if isinstance(self.data, Seeded) else self.data
+        return scenario_of(self.data)
 
     @property
     def seeds(self):
@@ -142,7 +147,7 @@ def _pm_variation(params: uv.PMParams, always_pull: bool = False) -> ga.Variatio
 
     def variation(key, pop, ctx):
         push = jnp.bool_(False) if always_pull else ctx.push
-        return uv.uav_offspring(key, pop, push, ctx.data, params)
+        return uv.uav_offspring(key, pop, push, scenario_of(ctx.data), params)
 
     return variation
 
