@@ -24,6 +24,7 @@ import numpy as np
 
 from uavjax.scenarios import Scenario
 from uavjax.terrain import AnalyticTerrain, GridTerrain
+from uavjax.terrain_bounds import height64, to64
 
 __all__ = ["Route", "height_np", "inflated_radii", "routes", "fitted_routes", "route_path",
            "geometric_paths"]
@@ -47,25 +48,7 @@ class Route(NamedTuple):
 
 def height_np(x: np.ndarray, y: np.ndarray, terrain: AnalyticTerrain | GridTerrain) -> np.ndarray:
     """:func:`uavjax.terrain.height` in float64 NumPy (no compile per call shape)."""
-    x = np.asarray(x, np.float64)
-    y = np.asarray(y, np.float64)
-    if isinstance(terrain, AnalyticTerrain):
-        m = np.sqrt(np.maximum(((x / 16.0) ** 2 + (y / 36.0) ** 2) / 5.0, 1e-18))
-        h1 = (np.sin(y / 180.0 + 1.5 * np.pi) + 0.1 * np.sin(x / 16.0) + 0.9 * np.cos(0.3 * m)
-              + 0.01 * np.sin(0.01 * m) + 0.3 * np.cos(y / 36.0))
-        t = [np.asarray(a, np.float64) for a in terrain]
-        h2 = np.zeros(np.broadcast_shapes(x.shape, y.shape))
-        for h, o1, o2, l1, l2 in zip(*t, strict=True):
-            h2 = h2 + h * np.exp(-((x - o1) ** 2) / l1 - ((y - o2) ** 2) / l2)
-        return np.maximum(h1, h2)
-    gx, gy, gz = (np.asarray(a, np.float64) for a in terrain)
-    xc, yc = np.clip(x, gx[0], gx[-1]), np.clip(y, gy[0], gy[-1])
-    i = np.clip(np.searchsorted(gx, xc, side="right") - 1, 0, gx.size - 2)
-    j = np.clip(np.searchsorted(gy, yc, side="right") - 1, 0, gy.size - 2)
-    u = (xc - gx[i]) / (gx[i + 1] - gx[i])
-    v = (yc - gy[j]) / (gy[j + 1] - gy[j])
-    return ((1 - v) * ((1 - u) * gz[j, i] + u * gz[j, i + 1])
-            + v * ((1 - u) * gz[j + 1, i] + u * gz[j + 1, i + 1]))
+    return height64(x, y, to64(terrain))
 
 
 def _unit(a: float) -> np.ndarray:
