@@ -25,11 +25,12 @@ from __future__ import annotations
 
 import json
 import os
-import tempfile
 from collections.abc import Iterable, Sequence
 from typing import Any
 
 import numpy as np
+
+from uavjax.provenance import atomic_write_bytes
 
 __all__ = [
     "ExportRefused",
@@ -110,21 +111,8 @@ def geodetic_to_local(
 
 
 def _atomic_write(filename: str | os.PathLike, text: str) -> None:
-    """Write ``text`` to ``filename`` via a temporary file in the same folder + ``os.replace``."""
-    filename = os.fspath(filename)
-    folder = os.path.dirname(os.path.abspath(filename))
-    os.makedirs(folder, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(prefix=".tmp-", suffix=os.path.basename(filename), dir=folder)
-    try:
-        with os.fdopen(fd, "w", encoding="utf-8", newline="") as fh:
-            fh.write(text)
-            fh.flush()
-            os.fsync(fh.fileno())
-        os.replace(tmp, filename)
-    except BaseException:
-        if os.path.exists(tmp):
-            os.unlink(tmp)
-        raise
+    """Write ``text`` (UTF-8, newlines as given) through the package's one atomic writer."""
+    atomic_write_bytes(filename, text.encode("utf-8"))
 
 
 def _origin_of(scenario: Any, origin: Sequence[float] | None) -> tuple[tuple[float, ...], str | None]:
