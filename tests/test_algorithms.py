@@ -66,8 +66,11 @@ def _switching_problem():
 
 def test_generic_pps_switches_from_push_to_pull():
     gens, tau, tc = 40, 0.1, 24  # T_c = 0.6 x 40
+    # alpha > 1: the feasible share is always below it, so every pull generation shrinks
+    # epsilon by (1 - tau) (the other branch, the ramp, needs a feasible share >= alpha, which
+    # depends on the random stream; a fixed branch makes the check exact).
     res = uavjax.optimize(_switching_problem(), "ansga3-pps-generic", pop_size=12, generations=gens,
-                          runs=2, seed=0, l=5, delta=0.05, tau=tau, tc_ratio=0.6)
+                          runs=2, seed=0, l=5, delta=0.05, tau=tau, tc_ratio=0.6, alpha=1.01)
     push, eps, fr = (res.history[k] for k in ("push", "epsilon", "feasible_ratio"))
     for r in range(2):
         switch = int(np.argmin(push[r]))  # index of the first pull-stage generation
@@ -76,13 +79,13 @@ def test_generic_pps_switches_from_push_to_pull():
         assert 5 <= switch < tc - 1, switch
         # the push stage ignores the constraint: it leaves infeasible members behind
         assert fr[r, switch - 1] < 1.0
-        # epsilon: 0 in push; at the switch positive; then each generation either
-        # (1 - tau) times the last or the ramp eps0 (1 - T / T_c)^2, never rising; 0 from T_c
+        # epsilon: 0 in push; at the switch positive; then (1 - tau) times the last each
+        # generation, never rising; 0 from T_c
         assert (eps[r, :switch] == 0).all() and eps[r, switch] > 0
         pull = eps[r, switch:tc - 1]
         assert (np.diff(pull) <= 1e-7).all()
         ratios = pull[1:] / pull[:-1]
-        assert np.isclose(ratios, 1 - tau, rtol=1e-5).any()
+        assert np.isclose(ratios, 1 - tau, rtol=1e-4).all() and ratios.size >= 3
         assert (eps[r, tc - 1:] == 0).all()
     # and the pull stage pulls: every member ends feasible
     assert (res.cv <= 0).all()
