@@ -138,22 +138,33 @@ def test_tangent_to_a_peak_by_a_centimetre(delta_cm, ok):
     assert delta_cm * 1e-5 - c.tolerance <= float(c.clearance_margin) <= delta_cm * 1e-5 + 1e-9
 
 
+def _random_paths(sc, seed, n, z_range):
+    """``n`` random paths from the scenario's start to its end, altitudes in ``z_range``."""
+    rng = np.random.default_rng(seed)
+    p = np.concatenate([_routes(rng, sc, n, sc.n_waypoints),
+                        rng.uniform(*z_range, (n, sc.n_waypoints, 1))], axis=-1)
+    p[:, 0], p[:, -1] = np.asarray(sc.start), np.asarray(sc.end)
+    return p
+
+
+def _sampled_margin(path, sc, points):
+    """Min over ``points`` evenly spaced samples per segment of clearance - requirement."""
+    t = to64(sc.terrain)
+    s = np.linspace(0, 1, points)[:, None]
+    worst = np.inf
+    for j in range(path.shape[0] - 1):
+        q = path[j] + s * (path[j + 1] - path[j])
+        req = np.where((j == 0) & (s[:, 0] < 1), 0.0, float(sc.h_min))
+        worst = min(worst, float((q[:, 2] - height64(q[:, 0], q[:, 1], t) - req).min()))
+    return worst
+
+
 def test_proven_margin_agrees_with_dense_sampling():
     sc = scenarios.get("scenario3", "safe")
-    rng = np.random.default_rng(5)
-    xy = _routes(rng, sc, 6, 20)
-    z = rng.uniform(1.0, 4.0, (6, 20))
-    p = np.concatenate([xy, z[..., None]], axis=-1)
-    p[:, 0], p[:, -1] = np.asarray(sc.start), np.asarray(sc.end)
+    p = _random_paths(sc, 5, 6, (1.0, 4.0))
     c = problem.certify(p, sc)
-    t = to64(sc.terrain)
-    s = np.linspace(0, 1, 20001)[:, None]
-    for i in range(6):
-        worst = np.inf
-        for j in range(19):
-            q = p[i, j] + s * (p[i, j + 1] - p[i, j])
-            req = np.where((j == 0) & (s[:, 0] < 1), 0.0, 0.5)
-            worst = min(worst, float((q[:, 2] - height64(q[:, 0], q[:, 1], t) - req).min()))
+    for i in range(p.shape[0]):
+        worst = _sampled_margin(p[i], sc, 20001)
         # A proven lower bound: never above the sampled minimum, and close to it.
         assert float(c.clearance_margin[i]) <= worst + 1e-9
         assert float(c.clearance_margin[i]) >= worst - c.tolerance - 1e-6
@@ -161,19 +172,10 @@ def test_proven_margin_agrees_with_dense_sampling():
 
 def test_grid_margin_is_exact_on_jacksboro():
     sc = scenarios.load(JACKSBORO)
-    rng = np.random.default_rng(8)
-    xy = _routes(rng, sc, 3, 20)
-    p = np.concatenate([xy, rng.uniform(0.4, 1.4, (3, 20, 1))], axis=-1)
-    p[:, 0], p[:, -1] = np.asarray(sc.start), np.asarray(sc.end)
+    p = _random_paths(sc, 8, 3, (0.4, 1.4))
     c = problem.certify(p, sc)
-    t = to64(sc.terrain)
-    s = np.linspace(0, 1, 40001)[:, None]
-    for i in range(3):
-        worst = np.inf
-        for j in range(19):
-            q = p[i, j] + s * (p[i, j + 1] - p[i, j])
-            req = np.where((j == 0) & (s[:, 0] < 1), 0.0, float(sc.h_min))
-            worst = min(worst, float((q[:, 2] - height64(q[:, 0], q[:, 1], t) - req).min()))
+    for i in range(p.shape[0]):
+        worst = _sampled_margin(p[i], sc, 40001)
         # Exact: at most the sampled minimum, and within the sampling's resolution of it.
         assert worst - 2e-4 <= float(c.clearance_margin[i]) <= worst + 1e-9
 
