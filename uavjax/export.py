@@ -171,6 +171,82 @@ def _circle_ring(cx: float, cy: float, r: float, n: int) -> np.ndarray:
 # --------------------------------------------------------------------------- writers
 
 
+def _polygon_feature(rlon, rlat, properties: dict) -> dict:
+    """A GeoJSON ``Polygon`` feature from one ring's longitudes and latitudes."""
+    return {
+        "type": "Feature",
+        "geometry": {
+            "type": "Polygon",
+            "coordinates": [[[float(a), float(b)] for a, b in zip(rlon, rlat, strict=True)]],
+        },
+        "properties": properties,
+    }
+
+
+def _geojson_zones(scenario: Any, org, circle_vertices: int) -> list[dict]:
+    """The no-fly circles (as circumscribing ``circle_vertices``-gons) and polygon zones
+    (closed rings) as GeoJSON features."""
+    k = _unit_metres(scenario.units)
+    xy, r = _zones(scenario)
+    out = []
+    for i, ((cx, cy), ri) in enumerate(zip(xy, r, strict=True)):
+        ring = _circle_ring(cx, cy, ri, circle_vertices)
+        rlat, rlon, _ = local_to_geodetic(
+            np.concatenate([ring, np.zeros((len(ring), 1))], axis=1), org, scenario.units
+        )
+        clat, clon, _ = local_to_geodetic([cx, cy, 0.0], org, scenario.units)
+        out.append(_polygon_feature(rlon, rlat, {
+            "name": f"no-fly zone {i}",
+            "kind": "no-fly zone",
+            "center": [float(clon), float(clat)],
+            "radius_m": float(ri * k),
+        }))
+    for i, ring in enumerate(_polygons(scenario)):
+        closed = np.concatenate([ring, ring[:1]], axis=0)
+        rlat, rlon, _ = local_to_geodetic(np.c_[closed, np.zeros(len(closed))], org, scenario.units)
+        out.append(_polygon_feature(rlon, rlat, {"name": f"no-fly polygon {i}", "kind": "no-fly zone"}))
+    return out
+
+
+def _plan_items(lat, lon, alt, acceptance_radius: float) -> list[dict]:
+    """One ``SimpleItem`` waypoint per point after the start."""
+    return [
+        {
+            "AMSLAltAboveTerrain": None,
+            "Altitude": float(alt[j]),
+            "AltitudeMode": QGC_ALTITUDE_MODE_ABSOLUTE,
+            "autoContinue": True,
+            "command": MAV_CMD_NAV_WAYPOINT,
+            "doJumpId": j,
+            "frame": MAV_FRAME_GLOBAL,
+            "params": [0, float(acceptance_radius), 0, None, float(lat[j]), float(lon[j]), float(alt[j])],
+            "type": "SimpleItem",
+        }
+        for j in range(1, len(lat))
+    ]
+
+
+def _plan_fences(scenario: Any, org) -> tuple[list[dict], list[dict]]:
+    """The no-fly circles and polygon zones as QGroundControl exclusion fences."""
+    k = _unit_metres(scenario.units)
+    xy, r = _zones(scenario)
+    circles = []
+    for (cx, cy), ri in zip(xy, r, strict=True):
+        clat, clon, _ = local_to_geodetic([cx, cy, 0.0], org, scenario.units)
+        circles.append({"circle": {"center": [float(clat), float(clon)], "radius": float(ri * k)},
+                        "inclusion": False, "version": 1})
+    polygons = []
+    for ring in _polygons(scenario):
+        plat, plon, _ = local_to_geodetic(np.c_[ring, np.zeros(len(ring))], org, scenario.units)
+        # QGroundControl's polygon fences list their vertices clockwise, not closed.
+        polygons.append({
+            "inclusion": False,
+            "polygon": [[float(a), float(b)] for a, b in zip(plat[::-1], plon[::-1], strict=True)],
+            "version": 1,
+        })
+    return circles, polygons
+
+
 def export_geojson(
     path_xyz: Any,
     scenario: Any,
@@ -217,42 +293,7 @@ def export_geojson(
             "properties": props,
         }
     ]
-    k = _unit_metres(scenario.units)
-    xy, r = _zones(scenario)
-    for i, ((cx, cy), ri) in enumerate(zip(xy, r, strict=True)):
-        ring = _circle_ring(cx, cy, ri, circle_vertices)
-        rlat, rlon, _ = local_to_geodetic(
-            np.concatenate([ring, np.zeros((len(ring), 1))], axis=1), org, scenario.units
-        )
-        clat, clon, _ = local_to_geodetic([cx, cy, 0.0], org, scenario.units)
-        features.append(
-            {
-                "type": "Feature",
-                "geometry": {
-                    "type": "Polygon",
-                    "coordinates": [[[float(a), float(b)] for a, b in zip(rlon, rlat, strict=True)]],
-                },
-                "properties": {
-                    "name": f"no-fly zone {i}",
-                    "kind": "no-fly zone",
-                    "center": [float(clon), float(clat)],
-                    "radius_m": float(ri * k),
-                },
-            }
-        )
-    for i, ring in enumerate(_polygons(scenario)):
-        closed = np.concatenate([ring, ring[:1]], axis=0)
-        rlat, rlon, _ = local_to_geodetic(np.c_[closed, np.zeros(len(closed))], org, scenario.units)
-        features.append(
-            {
-                "type": "Feature",
-                "geometry": {
-                    "type": "Polygon",
-                    "coordinates": [[[float(a), float(b)] for a, b in zip(rlon, rlat, strict=True)]],
-                },
-                "properties": {"name": f"no-fly polygon {i}", "kind": "no-fly zone"},
-            }
-        )
+    features += _geojson_zones(scenario, org, circle_vertices)
     doc: dict[str, Any] = {"type": "FeatureCollection", "features": features}
     _atomic_write(filename, json.dumps(doc, indent=2) + "\n")
     return os.fspath(filename)
@@ -292,44 +333,8 @@ def export_plan(
     org, origin_warning = _origin_of(scenario, origin)
     warning = _join_warnings(warning, origin_warning)
     lat, lon, alt = local_to_geodetic(p, org, scenario.units)
-    items = []
-    for j in range(1, p.shape[0]):
-        items.append(
-            {
-                "AMSLAltAboveTerrain": None,
-                "Altitude": float(alt[j]),
-                "AltitudeMode": QGC_ALTITUDE_MODE_ABSOLUTE,
-                "autoContinue": True,
-                "command": MAV_CMD_NAV_WAYPOINT,
-                "doJumpId": j,
-                "frame": MAV_FRAME_GLOBAL,
-                "params": [0, float(acceptance_radius), 0, None, float(lat[j]), float(lon[j]), float(alt[j])],
-                "type": "SimpleItem",
-            }
-        )
-    k = _unit_metres(scenario.units)
-    xy, r = _zones(scenario)
-    circles = []
-    for (cx, cy), ri in zip(xy, r, strict=True):
-        clat, clon, _ = local_to_geodetic([cx, cy, 0.0], org, scenario.units)
-        circles.append(
-            {
-                "circle": {"center": [float(clat), float(clon)], "radius": float(ri * k)},
-                "inclusion": False,
-                "version": 1,
-            }
-        )
-    fence_polygons = []
-    for ring in _polygons(scenario):
-        plat, plon, _ = local_to_geodetic(np.c_[ring, np.zeros(len(ring))], org, scenario.units)
-        # QGroundControl's polygon fences list their vertices clockwise, not closed.
-        fence_polygons.append(
-            {
-                "inclusion": False,
-                "polygon": [[float(a), float(b)] for a, b in zip(plat[::-1], plon[::-1], strict=True)],
-                "version": 1,
-            }
-        )
+    items = _plan_items(lat, lon, alt, acceptance_radius)
+    circles, fence_polygons = _plan_fences(scenario, org)
     doc: dict[str, Any] = {
         "fileType": "Plan",
         "version": 1,
