@@ -370,7 +370,7 @@ def _nofly(p: np.ndarray, zones_xy: np.ndarray, zones_r: np.ndarray, tol: float)
     den = np.broadcast_to((ab * ab).sum(-1), num.shape)
     t = np.clip(np.divide(num, den, out=np.zeros_like(num), where=den > 0), 0, 1)
     dist = np.linalg.norm(ac - t[..., None] * ab, axis=-1)  # (B, S, Z)
-    m = (dist - zones_r).reshape(B, -1)
+    m = (dist - zones_r).reshape(B, dist.shape[1] * dist.shape[2])  # -1 fails for B = 0
     k = np.argmin(m, axis=-1)
     margin = m[np.arange(B), k]
     seg, zone = np.divmod(k, zones_r.size)
@@ -416,6 +416,33 @@ def certify(paths: Any, scenario: Scenario, tolerance: float | None = None) -> C
 
     Not jittable (the work adapts to the paths); call it on results.
     """
+    p64, batch = _as_paths(paths)
+    tol = TOLERANCE * _scale(scenario, p64) if tolerance is None else float(tolerance)
+    if not tol >= 0:
+        raise ValueError(f"certify: tolerance must be >= 0, got {tolerance}")
+    sc = {k: float(np.asarray(getattr(scenario, k))) for k in
+          ("h_min", "theta_max", "alpha_max", "l_min", "l_max")}
+    zones_xy, zones_r = _live_zones(scenario)
+    l_max = sc["l_max"] if scenario.constraint_model == "safe" else math.inf
+    # Polygon zones (uavjax.polygons, exact float64) are numbered after the circles.
+    nofly = _with_polygons(p64, scenario, zones_r.size, *_nofly(p64, zones_xy, zones_r, tol))
+    ter, method = _terrain(p64, scenario, sc["h_min"], tol)
+    geo = _geometry(p64, scenario, sc, l_max, tol)
+    limits = {
+        "theta_max_deg": math.degrees(sc["theta_max"]),
+        "alpha_max_deg": math.degrees(sc["alpha_max"]), "h_min": sc["h_min"],
+        "l_min": sc["l_min"], "l_max": l_max,
+        "zones": tuple((float(x), float(y), float(r))
+                       for (x, y), r in zip(zones_xy, zones_r, strict=True)),
+        "polygons": _polygon_limits(scenario),
+        "tolerance": tol, "units": scenario.units,
+    }
+    return _certificate(batch, nofly, ter, _clearance_at(p64, ter), geo, tol, limits, method)
+
+
+def _as_paths(paths: Any) -> tuple[np.ndarray, tuple]:
+    """``paths`` as float64 ``(B, N_w, 3)`` and the batch shape it had; ``ValueError`` on a
+    wrong shape or a non-finite coordinate."""
     p64 = np.asarray(paths, dtype=np.float64)
     if p64.ndim < 2 or p64.shape[-1] != 3 or p64.shape[-2] < 3:
         raise ValueError(f"paths must have shape (..., N_w, 3) with N_w >= 3, got {p64.shape}")
@@ -423,33 +450,35 @@ def certify(paths: Any, scenario: Scenario, tolerance: float | None = None) -> C
     p64 = p64.reshape(-1, *p64.shape[-2:])
     if not np.all(np.isfinite(p64)):
         raise ValueError("certify: paths contain NaN or infinite coordinates")
-    tol = TOLERANCE * _scale(scenario, p64) if tolerance is None else float(tolerance)
-    if not tol >= 0:
-        raise ValueError(f"certify: tolerance must be >= 0, got {tolerance}")
-    B = p64.shape[0]
-    sc = {k: float(np.asarray(getattr(scenario, k))) for k in
-          ("h_min", "theta_max", "alpha_max", "l_min", "l_max")}
+    return p64, batch
+
+
+def _live_zones(scenario: Scenario) -> tuple[np.ndarray, np.ndarray]:
+    """The circular zones' centres ``(Z, 2)`` and radii ``(Z,)``; the zero-radius zones that
+    pad the zone arrays exclude nothing and are left out."""
     zones_xy = np.asarray(scenario.zones_xy, np.float64).reshape(-1, 2)
     zones_r = np.asarray(scenario.zones_r, np.float64).reshape(-1)
-    live = zones_r > 0  # zero-radius zones pad the zone arrays and exclude nothing
-    zones_xy, zones_r = zones_xy[live], zones_r[live]
-    l_max = sc["l_max"] if scenario.constraint_model == "safe" else math.inf
+    live = zones_r > 0
+    return zones_xy[live], zones_r[live]
 
-    nofly_margin, nofly_segment, nofly_zone, nofly_ok = _nofly(p64, zones_xy, zones_r, tol)
-    # Polygon zones (uavjax.polygons, exact float64), numbered after the circles.
-    nofly_margin, nofly_segment, nofly_zone, nofly_ok = _with_polygons(
-        p64, scenario, zones_r.size, nofly_margin, nofly_segment, nofly_zone, nofly_ok)
-    ter, method = _terrain(p64, scenario, sc["h_min"], tol)
-    clearance_ok = ter.margin >= -tol
-    geo = _geometry(p64, scenario, sc, l_max, tol)
-    certified = (nofly_ok & clearance_ok & geo["turn_ok"] & geo["climb_ok"] & geo["length_ok"]
-                 & geo["bounds_ok"] & geo["endpoints_ok"])
 
+def _clearance_at(p64: np.ndarray, ter: _Terrain) -> np.ndarray:
+    """Arc length (3-D, from the start) of the terrain proof's lowest point on each path."""
+    B = p64.shape[0]
     seg_len = np.linalg.norm(p64[:, 1:] - p64[:, :-1], axis=-1)
     cum = np.concatenate([np.zeros((B, 1)), np.cumsum(seg_len, axis=-1)], axis=-1)
     rows = np.arange(B)
     cs = np.maximum(ter.segment, 0)
-    clearance_at = cum[rows, cs] + ter.t * seg_len[rows, cs] if B else np.zeros(0)
+    return cum[rows, cs] + ter.t * seg_len[rows, cs] if B else np.zeros(0)
+
+
+def _certificate(batch: tuple, nofly: tuple, ter: _Terrain, clearance_at: np.ndarray, geo: dict,
+                 tol: float, limits: dict, method: str) -> Certificate:
+    """The checks' results, each reshaped to the paths' batch shape."""
+    nofly_margin, nofly_segment, nofly_zone, nofly_ok = nofly
+    clearance_ok = ter.margin >= -tol
+    certified = (nofly_ok & clearance_ok & geo["turn_ok"] & geo["climb_ok"] & geo["length_ok"]
+                 & geo["bounds_ok"] & geo["endpoints_ok"])
 
     def sh(a, dtype=None):
         a = np.asarray(a) if dtype is None else np.asarray(a, dtype)
@@ -466,15 +495,7 @@ def certify(paths: Any, scenario: Scenario, tolerance: float | None = None) -> C
         **{k: sh(geo[k], float) for k in ("turn_max_deg", "climb_max_deg", "seg_len_min",
                                           "seg_len_max", "bounds_excess", "endpoints_error")},
         **{k: sh(geo[k], int) for k in ("turn_at", "climb_at", "seg_len_min_at", "seg_len_max_at")},
-        limits={
-            "theta_max_deg": math.degrees(sc["theta_max"]),
-            "alpha_max_deg": math.degrees(sc["alpha_max"]), "h_min": sc["h_min"],
-            "l_min": sc["l_min"], "l_max": l_max,
-            "zones": tuple((float(x), float(y), float(r))
-                           for (x, y), r in zip(zones_xy, zones_r, strict=True)),
-            "polygons": _polygon_limits(scenario),
-            "tolerance": tol, "units": scenario.units,
-        },
+        limits=limits,
         method=method,
     )
 

@@ -333,7 +333,7 @@ def certify_terms(p64: np.ndarray, scenario) -> tuple[np.ndarray, np.ndarray, np
     meets, margin = zip(*(exact_segments(a, b, r) for r in rings), strict=True)
     meets = np.stack(meets, -1)  # (B, S, P)
     margin = np.stack(margin, -1)
-    flat = margin.reshape(B, -1)
+    flat = margin.reshape(B, margin.shape[1] * margin.shape[2])  # -1 fails for B = 0
     k = np.argmin(flat, axis=-1)
     seg, poly = np.divmod(k, len(rings))
-    return ~meets.reshape(B, -1).any(-1), flat[np.arange(B), k], seg, poly
+    return ~meets.reshape(flat.shape).any(-1), flat[np.arange(B), k], seg, poly
