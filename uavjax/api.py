@@ -312,24 +312,41 @@ def optimize(
     """
     check_sizes(runs, pop_size, generations, seed, chunk)
     prob = as_problem(problem, constraint_model)
+    is_uav, algorithm, hv_ref = _defaults(prob, algorithm, hv_ref)
+    check_memory(runs, pop_size, generations, prob.n_var, prob.scenario if is_uav else None)
+    prob = with_init(prob, init, pop_size)
+    alg = registry.build(algorithm, prob, pop_size, generations, **options)
+    return run_algorithm(alg, generations, runs, seed, keys=keys, hv_ref=hv_ref, progress=progress,
+                         chunk=chunk, checkpoint_dir=checkpoint_dir, resume=resume,
+                         settings=_settings(prob, pop_size, options, init), problem=prob)
+
+
+def _defaults(prob: Problem, algorithm: str | None, hv_ref: Any) -> tuple[bool, str, Any]:
+    """Whether ``prob`` is a UAV scenario, and the algorithm and HV reference point that
+    :func:`optimize` takes for ``None`` and ``"auto"``: ANSGA-III-PPS and the paper's
+    reference point for a scenario, NSGA-III and no HV record for a generic problem."""
     from uavjax.algorithms.uav import HV_REF, UAVProblem
 
     is_uav = isinstance(prob, UAVProblem)
-    check_memory(runs, pop_size, generations, prob.n_var, prob.scenario if is_uav else None)
     if algorithm is None:
         algorithm = "ansga3-pps" if is_uav else "nsga3"
     if hv_ref == "auto":
         hv_ref = HV_REF if is_uav else None
-    prob = with_init(prob, init, pop_size)
-    alg = registry.build(algorithm, prob, pop_size, generations, **options)
+    return is_uav, algorithm, hv_ref
+
+
+def _settings(prob: Problem, pop_size: int, options: dict, init: str) -> dict:
+    """What the result records of how it was made: the problem, the population size, the
+    algorithm's options, the fingerprint of the problem's data, and for a scenario its
+    constraint model, g3 reading, initial population and number of seeded members."""
+    from uavjax.algorithms.uav import UAVProblem
+
     settings = {"problem": prob.name, "pop_size": pop_size, "options": options}
     fp = data_fingerprint(prob.data)
     if fp is not None:
         settings["data_fingerprint"] = fp
-    if is_uav:
+    if isinstance(prob, UAVProblem):
         scen = prob.scenario
         settings.update(constraint_model=scen.constraint_model, literal_g3=scen.literal_g3,
                         init=init, seeds=0 if prob.seeds is None else int(prob.seeds.shape[0]))
-    return run_algorithm(alg, generations, runs, seed, keys=keys, hv_ref=hv_ref, progress=progress,
-                         chunk=chunk, checkpoint_dir=checkpoint_dir, resume=resume,
-                         settings=settings, problem=prob)
+    return settings

@@ -149,38 +149,10 @@ def plot_top(
     """
     fig, ax = _new_ax(ax)
     u = _u(scenario)
-    X, Y, Z = terrain_grid(scenario, n)
-    from matplotlib.ticker import MaxNLocator
-
-    levels = MaxNLocator(nbins=16).tick_values(Z.min(), Z.max())
-    cf = ax.contourf(X, Y, Z, levels=levels, cmap=_TERRAIN_CMAP)
-    ax.contour(X, Y, Z, levels=levels[::2], colors="k", linewidths=0.3, alpha=0.35)
-    fig.colorbar(cf, ax=ax, shrink=0.85, label=f"terrain height ({u})")
-    handles = []
-    xy = np.asarray(scenario.zones_xy, float).reshape(-1, 2)
-    rr = np.asarray(scenario.zones_r, float).reshape(-1)
-    for (cx, cy), r in zip(xy, rr, strict=True):
-        ax.add_patch(Circle((cx, cy), r, facecolor=_ZONE_COLOUR, alpha=0.28, edgecolor="none"))
-        ax.add_patch(Circle((cx, cy), r, facecolor="none", edgecolor=_ZONE_COLOUR, hatch="///",
-                            linewidth=1.4))
-    from uavjax.export import _polygons  # polygon zones, as the exports read them
-
-    rings = _polygons(scenario)
-    for ring in rings:
-        ax.add_patch(MplPolygon(ring, closed=True, facecolor=_ZONE_COLOUR, alpha=0.28, edgecolor="none"))
-        ax.add_patch(MplPolygon(ring, closed=True, facecolor="none", edgecolor=_ZONE_COLOUR,
-                                hatch="///", linewidth=1.4))
-    if len(rr) or rings:
-        handles.append(Patch(facecolor=_ZONE_COLOUR, alpha=0.4, edgecolor=_ZONE_COLOUR,
-                             hatch="///", label="no-fly zone"))
+    _contour_map(fig, ax, scenario, n)
+    handles = _zone_patches(ax, scenario)
     if paths is not None:
-        plist = _paths_list(paths)
-        for k, p in enumerate(plist):
-            lab = labels[k] if labels is not None and k < len(labels) else (
-                "path" if len(plist) == 1 else f"path {k}")
-            (line,) = ax.plot(p[:, 0], p[:, 1], "-o", color=_PATH_COLOURS[k % len(_PATH_COLOURS)],
-                              lw=1.8, ms=3.5, label=lab, zorder=5)
-            handles.append(line)
+        handles += _top_paths(ax, paths, labels)
     s, e = np.asarray(scenario.start, float), np.asarray(scenario.end, float)
     handles.append(ax.scatter(*s[:2], marker="^", s=120, c="#2ca02c", edgecolors="k", zorder=6,
                               label="start", clip_on=False))
@@ -195,6 +167,52 @@ def plot_top(
     ax.set_title(title or f"{scenario.name}: top view")
     ax.legend(handles=handles, loc="upper left", fontsize=8, framealpha=0.85)
     return fig
+
+
+def _contour_map(fig: Any, ax: Any, scenario: Any, n: int) -> None:
+    """Filled terrain contours on an ``n x n`` grid, every other level outlined, a colour bar."""
+    from matplotlib.ticker import MaxNLocator
+
+    X, Y, Z = terrain_grid(scenario, n)
+    levels = MaxNLocator(nbins=16).tick_values(Z.min(), Z.max())
+    cf = ax.contourf(X, Y, Z, levels=levels, cmap=_TERRAIN_CMAP)
+    ax.contour(X, Y, Z, levels=levels[::2], colors="k", linewidths=0.3, alpha=0.35)
+    fig.colorbar(cf, ax=ax, shrink=0.85, label=f"terrain height ({_u(scenario)})")
+
+
+def _zone_patches(ax: Any, scenario: Any) -> list:
+    """The circular and polygon no-fly zones, filled and hatched; the legend handle (none
+    without zones)."""
+    from uavjax.export import _polygons  # polygon zones, as the exports read them
+
+    xy = np.asarray(scenario.zones_xy, float).reshape(-1, 2)
+    rr = np.asarray(scenario.zones_r, float).reshape(-1)
+    for (cx, cy), r in zip(xy, rr, strict=True):
+        ax.add_patch(Circle((cx, cy), r, facecolor=_ZONE_COLOUR, alpha=0.28, edgecolor="none"))
+        ax.add_patch(Circle((cx, cy), r, facecolor="none", edgecolor=_ZONE_COLOUR, hatch="///",
+                            linewidth=1.4))
+    rings = _polygons(scenario)
+    for ring in rings:
+        ax.add_patch(MplPolygon(ring, closed=True, facecolor=_ZONE_COLOUR, alpha=0.28, edgecolor="none"))
+        ax.add_patch(MplPolygon(ring, closed=True, facecolor="none", edgecolor=_ZONE_COLOUR,
+                                hatch="///", linewidth=1.4))
+    if not (len(rr) or rings):
+        return []
+    return [Patch(facecolor=_ZONE_COLOUR, alpha=0.4, edgecolor=_ZONE_COLOUR, hatch="///",
+                  label="no-fly zone")]
+
+
+def _top_paths(ax: Any, paths: Any, labels: Sequence[str] | None) -> list:
+    """Each path's horizontal track with its waypoints; their legend handles."""
+    plist = _paths_list(paths)
+    handles = []
+    for k, p in enumerate(plist):
+        lab = labels[k] if labels is not None and k < len(labels) else (
+            "path" if len(plist) == 1 else f"path {k}")
+        (line,) = ax.plot(p[:, 0], p[:, 1], "-o", color=_PATH_COLOURS[k % len(_PATH_COLOURS)],
+                          lw=1.8, ms=3.5, label=lab, zorder=5)
+        handles.append(line)
+    return handles
 
 
 def _zone_spans(scenario: Any, prof: dict) -> list[tuple[float, float]]:
@@ -430,38 +448,13 @@ def plot_convergence(
     keys = [k for k in keys if k in history]
     if not keys:
         raise ValueError(f"none of the keys are in history (has {sorted(history)})")
-    axes = None
-    if ax is not None:
-        axes = list(np.atleast_1d(ax))
-        if len(axes) != len(keys):
-            raise ValueError(f"ax gives {len(axes)} axes for {len(keys)} panels")
-        fig = axes[0].figure
-    else:
-        fig, axs = plt.subplots(len(keys), 1, figsize=(8, 2.6 * len(keys) + 0.6), sharex=True,
-                                layout="constrained", squeeze=False)
-        axes = list(axs[:, 0])
-    push = None
-    if "push" in history:
-        pa = np.asarray(history["push"], float)
-        push = (pa.reshape(-1, pa.shape[-1]) if pa.ndim > 1 else pa[None]).mean(0) > 0.5
+    fig, axes = _panels(ax, len(keys))
+    push = _push_generations(history)
     for a, k in zip(axes, keys, strict=True):
         v = np.asarray(history[k], float)
         if v.ndim == 1:
             v = v[None]
-        v = v.reshape(v.shape[0], v.shape[1], -1).mean(-1)
-        g = np.arange(1, v.shape[1] + 1)
-        q1, med, q3 = np.nanpercentile(v, [25, 50, 75], axis=0)
-        if push is not None and np.any(push):
-            # Contiguous runs of push generations as shaded spans.
-            edges = np.flatnonzero(np.diff(np.r_[0, push[: len(g)].astype(int), 0]))
-            for i, (b, e) in enumerate(zip(edges[::2], edges[1::2], strict=True)):
-                a.axvspan(b + 0.5, e + 0.5, color="#aed6f1", alpha=0.45, lw=0,
-                          label="push stage" if i == 0 else None)
-        a.fill_between(g, q1, q3, color="#1f77b4", alpha=0.25, lw=0,
-                       label="inter-quartile range" if v.shape[0] > 1 else None)
-        a.plot(g, med, color="#1f4e9c", lw=1.8, label="median" if v.shape[0] > 1 else k)
-        a.set_ylabel(_KEY_LABELS.get(k, k), fontsize=9)
-        a.grid(alpha=0.3)
+        _convergence_panel(a, k, v.reshape(v.shape[0], v.shape[1], -1).mean(-1), push)
         if a is axes[0] or v.shape[0] == 1:
             a.legend(fontsize=8, loc="best")
     if first_feasible is not None:
@@ -471,6 +464,46 @@ def plot_convergence(
     n_runs = np.asarray(history[keys[0]]).shape[0] if np.asarray(history[keys[0]]).ndim > 1 else 1
     axes[0].set_title(title or f"convergence over {n_runs} run{'s' if n_runs != 1 else ''}")
     return fig
+
+
+def _panels(ax: Any, n: int) -> tuple[Any, list]:
+    """The figure and ``n`` stacked axes sharing x: ``ax`` (one axes or a sequence) when
+    given, which must hold ``n`` axes, else a new figure."""
+    if ax is not None:
+        axes = list(np.atleast_1d(ax))
+        if len(axes) != n:
+            raise ValueError(f"ax gives {len(axes)} axes for {n} panels")
+        return axes[0].figure, axes
+    fig, axs = plt.subplots(n, 1, figsize=(8, 2.6 * n + 0.6), sharex=True,
+                            layout="constrained", squeeze=False)
+    return fig, list(axs[:, 0])
+
+
+def _push_generations(history: dict) -> np.ndarray | None:
+    """Per generation, whether most runs are in the PPS push stage (``None`` without a
+    ``push`` record)."""
+    if "push" not in history:
+        return None
+    pa = np.asarray(history["push"], float)
+    return (pa.reshape(-1, pa.shape[-1]) if pa.ndim > 1 else pa[None]).mean(0) > 0.5
+
+
+def _convergence_panel(a: Any, key: str, v: np.ndarray, push: np.ndarray | None) -> None:
+    """One panel: the median over runs of ``v`` ``(runs, gens)`` per generation, its
+    inter-quartile band, and the push-stage generations shaded."""
+    g = np.arange(1, v.shape[1] + 1)
+    q1, med, q3 = np.nanpercentile(v, [25, 50, 75], axis=0)
+    if push is not None and np.any(push):
+        # Contiguous runs of push generations as shaded spans.
+        edges = np.flatnonzero(np.diff(np.r_[0, push[: len(g)].astype(int), 0]))
+        for i, (b, e) in enumerate(zip(edges[::2], edges[1::2], strict=True)):
+            a.axvspan(b + 0.5, e + 0.5, color="#aed6f1", alpha=0.45, lw=0,
+                      label="push stage" if i == 0 else None)
+    a.fill_between(g, q1, q3, color="#1f77b4", alpha=0.25, lw=0,
+                   label="inter-quartile range" if v.shape[0] > 1 else None)
+    a.plot(g, med, color="#1f4e9c", lw=1.8, label="median" if v.shape[0] > 1 else key)
+    a.set_ylabel(_KEY_LABELS.get(key, key), fontsize=9)
+    a.grid(alpha=0.3)
 
 
 def save(fig: Any, path: str | os.PathLike, dpi: int = 120) -> str:

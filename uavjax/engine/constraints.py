@@ -146,9 +146,23 @@ def pps_update(
       The state of generation ``T = state.t + 1``.
     """
     t = state.t + 1
-    l = params.l
     if valid is None:
         valid = jnp.ones(cv.shape, bool)
+    ideal_hist, nadir_hist, rk = _change_rate(state, t, F, params, ideal, valid)
+    n_valid = jnp.maximum(jnp.sum(valid.astype(jnp.float32)), 1.0)
+    rf = jnp.sum((valid & (cv <= params.feasible_tol)).astype(jnp.float32)) / n_valid
+    max_cv = jnp.max(jnp.where(valid, cv, 0.0)).astype(jnp.float32)
+    push, eps, eps0 = _stage_and_epsilon(state, t, rk, rf, max_cv, params)
+    return PPSState(t=jnp.asarray(t, jnp.int32), push=push, epsilon=eps, epsilon0=eps0,
+                    ideal_hist=ideal_hist, nadir_hist=nadir_hist, rk=rk)
+
+
+def _change_rate(state: PPSState, t, F, params: PPSParams, ideal, valid):
+    """Formulas 13-14: generation ``t``'s ideal and nadir points written into the ring
+    buffers, and the change rate ``r_t`` against the oldest record kept (1 before ``t = l``).
+
+    Returns ``(ideal_hist, nadir_hist, r_t)``."""
+    l = params.l
     z = jnp.min(jnp.where(valid[:, None], F, jnp.inf), axis=0) if ideal is None else ideal
     nad = jnp.max(jnp.where(valid[:, None], F, -jnp.inf), axis=0)
     slot = (t - 1) % l
@@ -162,13 +176,16 @@ def pps_update(
     rk = jnp.maximum(rate(ideal_hist[slot], ideal_hist[old]),
                      rate(nadir_hist[slot], nadir_hist[old]))
     rk = jnp.where(t >= l, rk, jnp.float32(1.0)).astype(jnp.float32)
+    return ideal_hist, nadir_hist, rk
 
-    n_valid = jnp.maximum(jnp.sum(valid.astype(jnp.float32)), 1.0)
-    rf = jnp.sum((valid & (cv <= params.feasible_tol)).astype(jnp.float32)) / n_valid
-    max_cv = jnp.max(jnp.where(valid, cv, 0.0)).astype(jnp.float32)
+
+def _stage_and_epsilon(state: PPSState, t, rk, rf, max_cv, params: PPSParams):
+    """Formula 15 and the switch: the stage of generation ``t`` (push until ``r_t <= delta``,
+    and, with ``pull_after_tc``, not from ``T_c`` on), ``epsilon(t)`` and ``epsilon(0)``.
+
+    Returns ``(push, epsilon, epsilon0)``."""
     tc = params.tc_ratio * params.generations
     before_tc = t < tc
-
     switch = before_tc & state.push & (rk <= params.delta)
     push = state.push & ~switch
     eps0 = jnp.where(switch, max_cv, state.epsilon0)
@@ -181,8 +198,7 @@ def pps_update(
     eps = jnp.where(before_tc, eps, 0.0).astype(jnp.float32)
     if params.pull_after_tc:
         push = push & before_tc
-    return PPSState(t=jnp.asarray(t, jnp.int32), push=push, epsilon=eps, epsilon0=eps0,
-                    ideal_hist=ideal_hist, nadir_hist=nadir_hist, rk=rk)
+    return push, eps, eps0
 
 
 def pps_feasibility(

@@ -70,37 +70,60 @@ def read_geotiff(
       fail: builds the exception for ``(field, what)`` (the scenario loader names its file).
     """
     rasterio = require("rasterio", "terrain.type = \"geotiff\"")
-    warp = require("rasterio.warp", "terrain.type = \"geotiff\"")
-    from affine import Affine
-
     try:
         src = rasterio.open(path)
     except rasterio.errors.RasterioIOError as e:
         raise fail("terrain.file", f"cannot read {str(path)!r} as a GeoTIFF ({e})") from None
     with src:
-        if src.crs is None:
-            raise fail("terrain.file", f"GeoTIFF {str(path)!r} has no coordinate reference system (CRS); "
-                       "georeference it first (e.g. gdal_edit.py -a_srs EPSG:4326)")
-        unit = (src.units[0] or "").strip().lower() if src.units else ""
-        if unit not in VERTICAL_UNITS:
-            raise fail("terrain.file", f"GeoTIFF {str(path)!r} band 1 has vertical units {unit!r}; "
-                       f"expected one of {sorted(k for k in VERTICAL_UNITS if k)}")
-        to_units = VERTICAL_UNITS[unit] / frame.scale
-        x0, y0, nx, ny, res = _target_grid(src, frame, lower, upper, resolution, margin)
-        m = frame.scale
-        left, bottom = x0 * m, y0 * m
-        right, top = (x0 + (nx - 1) * res) * m, (y0 + (ny - 1) * res) * m
-        data, wt = _read_window(src, frame, (left, bottom, right, top), path, fail)
-        if nodata != "error":
-            data = np.where(np.isnan(data), float(nodata), data)
-        dst = np.full((ny, nx), np.nan)
-        dt = Affine(res * m, 0.0, left - res * m / 2, 0.0, -res * m, top + res * m / 2)
-        warp.reproject(data, dst, src_transform=wt, src_crs=src.crs, src_nodata=np.nan,
-                       dst_transform=dt, dst_crs=frame.crs, dst_nodata=np.nan,
-                       resampling=warp.Resampling.bilinear)
+        to_units = VERTICAL_UNITS[_vertical_unit(src, path, fail)] / frame.scale
+        target = _target_grid(src, frame, lower, upper, resolution, margin)
+        dst = _resample(src, frame, target, nodata, path, fail)
+    x0, y0, nx, ny, res = target
     z = dst[::-1] * to_units  # rows north-down in the raster, y increasing in the grid
     xs = x0 + res * np.arange(nx)
     ys = y0 + res * np.arange(ny)
+    _check_nodata(z, xs, ys, frame, path, fail)
+    return grid(xs, ys, z)
+
+
+def _vertical_unit(src: Any, path: Any, fail) -> str:
+    """Band 1's vertical unit, a key of :data:`VERTICAL_UNITS`; an error for a file without a
+    CRS or with a unit not listed."""
+    if src.crs is None:
+        raise fail("terrain.file", f"GeoTIFF {str(path)!r} has no coordinate reference system (CRS); "
+                   "georeference it first (e.g. gdal_edit.py -a_srs EPSG:4326)")
+    unit = (src.units[0] or "").strip().lower() if src.units else ""
+    if unit not in VERTICAL_UNITS:
+        raise fail("terrain.file", f"GeoTIFF {str(path)!r} band 1 has vertical units {unit!r}; "
+                   f"expected one of {sorted(k for k in VERTICAL_UNITS if k)}")
+    return unit
+
+
+def _resample(src: Any, frame: LocalFrame, target: tuple, nodata, path: Any, fail) -> np.ndarray:
+    """The file's heights resampled bilinearly onto the target grid ``(x0, y0, nx, ny,
+    spacing)`` of the local frame: ``(ny, nx)``, rows north-down, NaN where there is no data
+    (nodata cells filled with ``nodata`` first unless it is ``"error"``)."""
+    warp = require("rasterio.warp", "terrain.type = \"geotiff\"")
+    from affine import Affine
+
+    x0, y0, nx, ny, res = target
+    m = frame.scale
+    left, bottom = x0 * m, y0 * m
+    right, top = (x0 + (nx - 1) * res) * m, (y0 + (ny - 1) * res) * m
+    data, wt = _read_window(src, frame, (left, bottom, right, top), path, fail)
+    if nodata != "error":
+        data = np.where(np.isnan(data), float(nodata), data)
+    dst = np.full((ny, nx), np.nan)
+    dt = Affine(res * m, 0.0, left - res * m / 2, 0.0, -res * m, top + res * m / 2)
+    warp.reproject(data, dst, src_transform=wt, src_crs=src.crs, src_nodata=np.nan,
+                   dst_transform=dt, dst_crs=frame.crs, dst_nodata=np.nan,
+                   resampling=warp.Resampling.bilinear)
+    return dst
+
+
+def _check_nodata(z: np.ndarray, xs: np.ndarray, ys: np.ndarray, frame: LocalFrame, path: Any,
+                  fail) -> None:
+    """An error naming the first grid node without a height (and how many there are)."""
     bad = ~np.isfinite(z)
     if bad.any():
         j, i = np.argwhere(bad)[0]
@@ -108,7 +131,6 @@ def read_geotiff(
         raise fail("terrain.nodata", f"GeoTIFF {str(path)!r} has {int(bad.sum())} nodata cells under the "
                    f"mission box, the first near local ({xs[i]:.6g}, {ys[j]:.6g}), lat {float(lat):.6f}, "
                    f"lon {float(lon):.6f}; give terrain.nodata = <fill height> to fill them")
-    return grid(xs, ys, z)
 
 
 def _target_grid(src: Any, frame: LocalFrame, lower: Any, upper: Any, resolution, margin):
