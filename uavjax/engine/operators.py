@@ -42,15 +42,8 @@ def _sbx_beta(key: jax.Array, shape: tuple[int, int], eta: float, prob: float) -
     return jnp.where(no_cross, 1.0, beta)
 
 
-def sbx(
-    key: jax.Array,
-    parents_a: jax.Array,
-    parents_b: jax.Array,
-    lower,
-    upper,
-    eta: float = 20.0,
-    prob: float = 1.0,
-) -> jax.Array:
+def sbx(key: jax.Array, parents_a: jax.Array, parents_b: jax.Array, lower, upper,
+        eta: float = 20.0, prob: float = 1.0) -> jax.Array:
     """Simulated binary crossover, one child per pair (PlatEMO ``OperatorGAhalf``).
 
     With ``mu ~ U(0, 1)`` per variable, ``beta = (2 mu)^(1/(eta+1))`` if ``mu <= 0.5`` else
@@ -72,15 +65,8 @@ def sbx(
     return c1
 
 
-def sbx_pair(
-    key: jax.Array,
-    parents_a: jax.Array,
-    parents_b: jax.Array,
-    lower,
-    upper,
-    eta: float = 20.0,
-    prob: float = 1.0,
-) -> tuple[jax.Array, jax.Array]:
+def sbx_pair(key: jax.Array, parents_a: jax.Array, parents_b: jax.Array, lower, upper,
+             eta: float = 20.0, prob: float = 1.0) -> tuple[jax.Array, jax.Array]:
     """SBX producing both children of each pair (PlatEMO ``OperatorGA``).
 
     Same ``beta`` as :func:`sbx`; children ``(a + b)/2 + beta (a - b)/2`` and
@@ -149,18 +135,8 @@ def _de_trial(key, x, base, r1, r2, lower, upper, F: float, CR: float, jrand: bo
     return jnp.clip(_binomial(key, x, v, CR, jrand), lo, hi)
 
 
-def de_rand_1(
-    key: jax.Array,
-    x: jax.Array,
-    r1: jax.Array,
-    r2: jax.Array,
-    r3: jax.Array,
-    lower,
-    upper,
-    F: float = 0.5,
-    CR: float = 1.0,
-    jrand: bool = True,
-) -> jax.Array:
+def de_rand_1(key: jax.Array, x: jax.Array, r1: jax.Array, r2: jax.Array, r3: jax.Array,
+              lower, upper, F: float = 0.5, CR: float = 1.0, jrand: bool = True) -> jax.Array:
     """DE/rand/1 with binomial crossover (Storn & Price 1997).
 
     Mutant ``v = r1 + F (r2 - r3)``; trial ``u_j = v_j`` where ``rand_j < CR`` (and at one
@@ -170,18 +146,8 @@ def de_rand_1(
     return _de_trial(key, x, r1, r2, r3, lower, upper, F, CR, jrand)
 
 
-def de_best_1(
-    key: jax.Array,
-    x: jax.Array,
-    best: jax.Array,
-    r1: jax.Array,
-    r2: jax.Array,
-    lower,
-    upper,
-    F: float = 0.5,
-    CR: float = 1.0,
-    jrand: bool = True,
-) -> jax.Array:
+def de_best_1(key: jax.Array, x: jax.Array, best: jax.Array, r1: jax.Array, r2: jax.Array,
+              lower, upper, F: float = 0.5, CR: float = 1.0, jrand: bool = True) -> jax.Array:
     """DE/best/1: ``v = best + F (r1 - r2)``, binomial crossover with ``x`` as in
     :func:`de_rand_1`. ``best`` is ``(D,)`` (one best for all) or ``(N, D)``."""
     return _de_trial(key, x, jnp.broadcast_to(best, x.shape), r1, r2, lower, upper, F, CR, jrand)
