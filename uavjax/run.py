@@ -38,9 +38,6 @@ _FLAG = {"runs": "--runs", "pop_size": "--pop-size", "generations": "--generatio
          "algorithm": "--algorithm", "literal_g3": "--literal-g3", "local_rate": "--local-rate",
          "export": "--export", "pick": "--pick", "force": "--force", "polish": "--polish",
          "no_plot": "--no-plot", "quiet": "--quiet", "html": "--html"}
-#: Algorithms that use the paper's preference-point mutation (and so take --local-rate).
-_LOCAL_RATE_ALGORITHMS = ("ansga3-pps", "ansga3-pm", "nsga2-pm", "ms-pm", "ansga3-pps-de",
-                          "ansga3-pps-knee")
 
 
 class UsageError(Exception):
@@ -100,6 +97,7 @@ def build_parser() -> argparse.ArgumentParser:
                    "replaced only by a complete run, and only if it is empty or a uavjax run folder")
     p.add_argument("--no-plot", action="store_true")
     p.add_argument("--quiet", action="store_true", help="no progress bar")
+    from uavjax.algorithms.uav import LOCAL_RATE, TABLE3_LOCAL_RATE
     from uavjax.scenarios import CONSTRAINT_MODELS
 
     p.add_argument("--model", choices=CONSTRAINT_MODELS, default=None,
@@ -125,7 +123,8 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--resume", default=None, metavar="DIR", help=_RESUME_HELP)
     p.add_argument("--chunk", type=_int, default=50, help="generations between checkpoints")
     p.add_argument("--local-rate", type=_float, default=None,
-                   help="preference-point mutation draws per child / N_w (default 1.0; Table 3: 0.5)")
+                   help=f"preference-point mutation draws per child / N_w (default {LOCAL_RATE}; "
+                        f"Table 3: {TABLE3_LOCAL_RATE})")
     return p
 
 
@@ -150,6 +149,7 @@ def _model_of(args: argparse.Namespace) -> str | None:
 def _check_flags(args: argparse.Namespace) -> list[str]:
     """Every argument that can be checked without the scenario; returns the export formats."""
     from uavjax import algorithms_list, api
+    from uavjax.algorithms.uav import ALGORITHMS as UAV_ALGORITHMS
 
     if not args.scenario:
         raise UsageError("give a scenario (scenario1, scenario2, scenario3 or a .toml file); --list shows them")
@@ -159,7 +159,9 @@ def _check_flags(args: argparse.Namespace) -> list[str]:
         raise UsageError(f"{_FLAG[e.field]}: {e.what}") from None
     if args.local_rate is not None and not 0 < args.local_rate <= 5:
         raise UsageError(f"--local-rate: must be in (0, 5], got {args.local_rate:g}")
-    if args.local_rate is not None and args.algorithm not in _LOCAL_RATE_ALGORITHMS:
+    # The UAV compositions are the ones with the paper's mutation rate (the DE ablations take
+    # it as their crossover rate); the generic algorithms have no such option.
+    if args.local_rate is not None and args.algorithm not in UAV_ALGORITHMS:
         raise UsageError(f"--local-rate applies to the paper's mutation, not to {_cut(repr(args.algorithm))}")
     if args.pick != "knee":
         try:
@@ -231,12 +233,11 @@ def main(argv: list[str] | None = None) -> int:
 
 
 def _list() -> int:
-    from uavjax import algorithms_list, scenarios
+    from uavjax import scenarios
     from uavjax.engine import registry
 
     print("scenarios: " + ", ".join(scenarios.names()))
     print("algorithms:")
-    algorithms_list()  # registers the UAV compositions
     for k, v in registry.describe().items():
         print(f"  {k:18s} {v}")
     return 0
