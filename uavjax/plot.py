@@ -235,14 +235,30 @@ def _zone_spans(scenario: Any, prof: dict) -> list[tuple[float, float]]:
     return spans
 
 
+def _profile_axes(scenario: Any, path: Any, ax: Any, figsize: tuple) -> tuple:
+    """The figure and axes of a view along ``path``, the path as an array, its dense
+    :func:`profile` and ``h_min``."""
+    fig, ax = _new_ax(ax, figsize=figsize)
+    p = np.asarray(path, float)
+    return fig, ax, p, profile(scenario, p), float(np.asarray(scenario.h_min))
+
+
+def _along_path(ax: Any, pr: dict, ylabel: str, title: str, ncol: int, u: str) -> None:
+    """The x axis of a view along the path (its whole horizontal length), the labels, the
+    legend and the grid."""
+    ax.set_xlim(0, pr["s"][-1])
+    ax.set_xlabel(f"horizontal distance along the path ({u})")
+    ax.set_ylabel(ylabel)
+    ax.set_title(title)
+    ax.legend(loc="upper right", fontsize=8, ncol=ncol, framealpha=0.85)
+    ax.grid(alpha=0.25)
+
+
 def plot_side(scenario: Any, path: Any, ax: Any = None, title: str | None = None) -> Any:
     """Side view: altitude along the horizontal arc length, the terrain profile under it,
     the ``h_min`` band above the ground, the waypoints, and where the path is inside a zone."""
-    fig, ax = _new_ax(ax, figsize=(10, 4.2))
+    fig, ax, p, pr, h_min = _profile_axes(scenario, path, ax, (10, 4.2))
     u = _u(scenario)
-    p = np.asarray(path, float)
-    pr = profile(scenario, p)
-    h_min = float(np.asarray(scenario.h_min))
     floor = min(0.0, float(pr["ground"].min()))
     ax.fill_between(pr["s"], floor, pr["ground"], color="#8c6d46", alpha=0.85, label="terrain",
                     lw=0)
@@ -255,13 +271,8 @@ def plot_side(scenario: Any, path: Any, ax: Any = None, title: str | None = None
     ax.plot(pr["s_wp"], p[:, 2], "o", color="#1f4e9c", ms=4, mfc="white", label="waypoints")
     ax.axhline(float(np.asarray(scenario.upper)[2]), color="0.4", ls=":", lw=1,
                label=f"ceiling ({float(np.asarray(scenario.upper)[2]):g} {u})")
-    ax.set_xlim(0, pr["s"][-1])
     ax.set_ylim(floor, max(float(np.asarray(scenario.upper)[2]), float(pr["z"].max())) * 1.05)
-    ax.set_xlabel(f"horizontal distance along the path ({u})")
-    ax.set_ylabel(f"altitude ({u})")
-    ax.set_title(title or f"{scenario.name}: side view")
-    ax.legend(loc="upper right", fontsize=8, ncol=3, framealpha=0.85)
-    ax.grid(alpha=0.25)
+    _along_path(ax, pr, f"altitude ({u})", title or f"{scenario.name}: side view", 3, u)
     return fig
 
 
@@ -272,11 +283,8 @@ def plot_clearance(scenario: Any, path: Any, ax: Any = None, title: str | None =
     The minimum is taken from the first free waypoint on (the launch leg from the fixed start
     is only required to clear the ground, as in certification); the launch leg is drawn
     dashed."""
-    fig, ax = _new_ax(ax, figsize=(10, 3.8))
+    fig, ax, _, pr, h_min = _profile_axes(scenario, path, ax, (10, 3.8))
     u = _u(scenario)
-    p = np.asarray(path, float)
-    pr = profile(scenario, p)
-    h_min = float(np.asarray(scenario.h_min))
     launch = (pr["segment"] == 0) & (pr["s"] < pr["s_wp"][1])
     rest = ~launch
     ax.plot(pr["s"][launch], pr["clearance"][launch], "--", color="#1f4e9c", lw=1.5,
@@ -301,12 +309,8 @@ def plot_clearance(scenario: Any, path: Any, ax: Any = None, title: str | None =
             arrowprops={"arrowstyle": "->", "color": "0.3"},
         )
         ax.set_ylim(min(0.0, float(pr["clearance"].min())) - 0.05 * top, top * 1.45)
-    ax.set_xlim(0, pr["s"][-1])
-    ax.set_xlabel(f"horizontal distance along the path ({u})")
-    ax.set_ylabel(f"clearance above terrain ({u})")
-    ax.set_title(title or f"{scenario.name}: terrain clearance")
-    ax.legend(loc="upper right", fontsize=8, ncol=2, framealpha=0.85)
-    ax.grid(alpha=0.25)
+    _along_path(ax, pr, f"clearance above terrain ({u})",
+                title or f"{scenario.name}: terrain clearance", 2, u)
     return fig
 
 
