@@ -1,16 +1,19 @@
 """uavjax.problem.certify: the exact check of the continuous path, against the sampling
-loophole of the paper's model."""
+loophole of the paper's model; its edge cases (a feature narrower than the proof's starting
+spacing, the work bounds, the grid's chunks, non-finite input) against the loop model."""
 
 from __future__ import annotations
 
+import importlib
 import math
 
 import jax
 import numpy as np
 import pytest
+from reference_model import grid_height, peaks, terrain_height
 from test_problem import flat
 
-from uavjax import problem, scenarios
+from uavjax import problem, scenarios, terrain
 
 _ev = jax.jit(problem.evaluate)
 
@@ -105,7 +108,6 @@ def test_terrain_between_samples():
     # A 0.3-wide, 2-high ridge at x in [59.85, 60.15] on level ground 0 (a grid with nodes
     # there). The second leg, (10,0,1)-(110,0,1), is sampled at x = 30, 50, 70, 90, 110 and
     # misses it; certify, exact on grids, sees it.
-    from uavjax import terrain
     xs = np.array([-1000, 59.7, 59.85, 60.15, 60.3, 1000.0])
     z = np.zeros((2, xs.size))
     z[:, 2:4] = 2.0
@@ -169,3 +171,104 @@ def test_certify_agrees_with_dense_sampling_on_random_paths():
             dd = np.linalg.norm(pts[:, None, :] - np.asarray(sc.zones_xy), axis=-1) - np.asarray(sc.zones_r)
             best = min(best, dd.min())
         assert float(c.nofly_margin[i]) == pytest.approx(best, abs=0.05)
+
+
+# --------------------------------------------------------------------------- edge cases
+
+_CERT = importlib.import_module("uavjax.certify")  # the module (uavjax.certify is also a name)
+
+
+def _peak_scenario(n_samples_safe=20):
+    """Level ground 0 (h1 <= 0 along y = 150) and one narrow peak of height 3 at (150.3, 150),
+    about 0.7 km wide; the path flies at 3.2 along y = 150, so it passes 0.2 above the top,
+    0.3 short of h_min."""
+    t = terrain.analytic([3.0], [150.3], [150.0], [0.5], [0.5])
+    return scenarios.make(name="narrow", terrain=t, start=(100, 150, 3.2), end=(200, 150, 3.2),
+                          lower=(0, 0, 0), upper=(300, 300, 6), h_min=0.5, theta_max_deg=60,
+                          alpha_max_deg=30, l_min=1.5, l_max=200, constraint_model="safe",
+                          n_samples_safe=n_samples_safe)
+
+
+PEAK_PATH = np.array([[100, 150, 3.2], [110, 150, 3.2], [200, 150, 3.2]], float)
+
+
+def _dense_reference_margin(path, sc, points=40001):
+    """Min clearance - requirement over ``points`` samples per segment, heights from the loop
+    model of tests/reference_model.py (not the package's terrain)."""
+    pk = peaks(sc.terrain)
+    worst = np.inf
+    for j in range(path.shape[0] - 1):
+        for s in np.linspace(0.0, 1.0, points):
+            q = path[j] + s * (path[j + 1] - path[j])
+            req = 0.0 if (j == 0 and s < 1.0) else float(sc.h_min)
+            worst = min(worst, q[2] - terrain_height(q[0], q[1], pk) - req)
+    return worst
+
+
+@pytest.fixture(scope="module")
+def peak_reference():
+    # Only segment 1 (x = 110..200, 90 km) passes the peak; 90 km / 40000 = 2.25 m apart
+    # there, where the ground's curvature (12 / km^2 at the top) moves it by < 0.01 mm.
+    return _dense_reference_margin(PEAK_PATH, _peak_scenario())
+
+
+@pytest.mark.parametrize("n_samples_safe", [0, 1, 20])
+def test_peak_narrower_than_the_initial_spacing_is_found(n_samples_safe, peak_reference):
+    # The proof starts from n_samples_safe intervals per segment (0 counts as 1): 90 km or
+    # 4.5 km apart, against a 0.7 km wide peak. Halving must find it whatever the start.
+    sc = _peak_scenario(n_samples_safe)
+    c = _CERT.certify(PEAK_PATH, sc)
+    assert not c.clearance_ok and not c.certified
+    assert peak_reference == pytest.approx(-0.3, abs=1e-6)
+    margin = float(c.clearance_margin)
+    assert margin <= peak_reference + 1e-9  # a proven lower bound
+    assert margin >= peak_reference - c.tolerance - 1e-9  # and within its tolerance
+    assert int(c.clearance_segment) == 1
+    assert float(c.clearance_at) == pytest.approx(10.0 + 40.3, abs=0.05)
+
+
+@pytest.mark.parametrize("halvings, pending", [(0, 1 << 22), (2, 1 << 22), (48, 16)])
+def test_out_of_work_the_margin_is_still_a_lower_bound(monkeypatch, peak_reference, halvings, pending):
+    # With the work bounds cut (no halving at all, two, or fewer pending intervals than the
+    # 2 x 20 the proof starts with), the open intervals count with the bounds they have:
+    # weaker than the full proof, never above the true minimum.
+    sc = _peak_scenario()
+    full = float(_CERT.certify(PEAK_PATH, sc).clearance_margin)
+    monkeypatch.setattr(_CERT, "_MAX_HALVINGS", halvings)
+    monkeypatch.setattr(_CERT, "_MAX_PENDING", pending)
+    c = _CERT.certify(PEAK_PATH, sc)
+    margin = float(c.clearance_margin)
+    assert margin <= peak_reference + 1e-9 and not c.certified
+    # the cut did bite: the bound is looser than the full proof's by more than the tolerance
+    assert margin < full - 10 * c.tolerance, (margin, full)
+
+
+def test_grid_chunks_give_the_one_chunk_result(monkeypatch):
+    # On a grid the paths are proven in chunks that bound the pieces in memory. One path per
+    # chunk must give exactly the result of one chunk for all.
+    rng = np.random.default_rng(5)
+    xs, ys = np.linspace(-5, 105, 12), np.linspace(-5, 105, 9)
+    g = terrain.grid(xs, ys, rng.uniform(0, 1.5, (ys.size, xs.size)))
+    sc = flat(model="safe", start=(0, 0, 2), end=(100, 100, 2)).replace(terrain=g)
+    p = rng.uniform(0, 100, (7, 6, 3))
+    p[..., 2] = rng.uniform(0.5, 3, (7, 6))
+    p[:, 0], p[:, -1] = (0, 0, 2), (100, 100, 2)
+    whole = _CERT.certify(p, sc)
+    monkeypatch.setattr(_CERT, "_CHUNK", 1)
+    parts = _CERT.certify(p, sc)
+    for k in ("clearance_margin", "clearance_min", "clearance_at", "clearance_segment", "certified"):
+        np.testing.assert_array_equal(getattr(parts, k), getattr(whole, k), err_msg=k)
+    # and the chunked margins are the loop model's (bilinear by a scan for the cell)
+    for i in range(p.shape[0]):
+        ref = min(q[2] - grid_height(q[0], q[1], xs, ys, np.asarray(g.z)) - (0.0 if (j == 0 and s < 1) else 0.5)
+                  for j in range(5) for s in np.linspace(0, 1, 801)
+                  for q in [p[i, j] + s * (p[i, j + 1] - p[i, j])])
+        assert ref - 2e-3 <= float(parts.clearance_margin[i]) <= ref + 1e-9
+
+
+@pytest.mark.parametrize("bad", [np.nan, np.inf, -np.inf])
+def test_non_finite_coordinates_are_refused(bad):
+    p = HIGH.copy()
+    p[4, 1] = bad
+    with pytest.raises(ValueError, match="NaN or infinite"):
+        _CERT.certify(np.stack([HIGH, p]), scenarios.get("scenario1"))
