@@ -227,17 +227,28 @@ def test_operators_deterministic_and_jittable():
     a = jax.random.uniform(k, (10, 4))
     b = a[::-1]
 
-    def f(key):
+    def f(key, a, b):
         return op.polynomial_mutation(key, op.sbx(key, a, b, 0.0, 1.0), 0.0, 1.0)
 
     # Op by op, twice, from two equal keys built apart: randomness drawn from anywhere but
     # the key (NumPy's or Python's global state) would make the two differ.
-    eager = np.asarray(f(k))
-    np.testing.assert_array_equal(np.asarray(f(jax.random.PRNGKey(11))), eager)
-    # Compiled, the same numbers (up to float32 rounding of fused arithmetic): a value frozen
-    # at trace time instead of computed from the key would differ from the eager run.
+    eager = np.asarray(f(k, a, b))
+    np.testing.assert_array_equal(np.asarray(f(jax.random.PRNGKey(11), a, b)), eager)
+    # Each operator's key matters: with another key SBX moves about 3/4 of the genes (each
+    # copies parent a with probability 1/2) and mutation about 7/16 (rate 1/4 per gene); an
+    # operator that ignored its key, or drew from one of its own, would move none.
+    k2 = jax.random.PRNGKey(12)
+    eager2 = np.asarray(f(k2, a, b))
+    x = jax.random.uniform(k2, (400, 4))
+    assert (np.asarray(op.sbx(k, x, x[::-1], 0.0, 1.0)) != np.asarray(op.sbx(k2, x, x[::-1], 0.0, 1.0))).mean() > 0.6
+    assert (np.asarray(op.polynomial_mutation(k, x, 0.0, 1.0))
+            != np.asarray(op.polynomial_mutation(k2, x, 0.0, 1.0))).mean() > 0.3
+    # Compiled once, the same numbers as eager for both keys and for other parents (up to
+    # float32 rounding of fused arithmetic): a key or a parent frozen into the compiled
+    # function at trace time would give the first call's numbers on the second and third.
     fj = jax.jit(f)
-    np.testing.assert_allclose(np.asarray(fj(k)), eager, rtol=1e-6, atol=1e-7)
-    # and the key matters: another key, other children
-    other = np.asarray(fj(jax.random.PRNGKey(12)))
-    assert (other != eager).mean() > 0.5
+    np.testing.assert_allclose(np.asarray(fj(k, a, b)), eager, rtol=1e-6, atol=1e-7)
+    np.testing.assert_allclose(np.asarray(fj(k2, a, b)), eager2, rtol=1e-6, atol=1e-7)
+    c = jax.random.uniform(k2, (10, 4))
+    np.testing.assert_allclose(np.asarray(fj(k, c, b)), np.asarray(f(k, c, b)), rtol=1e-6, atol=1e-7)
+    assert not np.allclose(np.asarray(fj(k, c, b)), eager)
