@@ -1,13 +1,15 @@
 """The command line, as a user runs it: the files it writes, the path it hands out (re-checked
-from the written files), export, --pick, --force, the median-HV run, the NOT CERTIFIED
+from the written files), export, --pick, --force, --html, the median-HV run, the NOT CERTIFIED
 message, and interrupt and resume.
 
 Sweeps are tiny (3 runs x 2 generations, population 8) and run in this process, so that one
 compiled sweep serves every test; one test starts the real entry point, one kills it.
 """
 
+import base64
 import json
 import os
+import re
 import signal
 import subprocess
 import sys
@@ -151,6 +153,42 @@ def test_each_export_format_holds_the_chosen_path(easy_run):
     assert lines[0] == "QGC WPL 110" and len(lines) == 1 + path.shape[0]
     wp_alts = [float(s.split("\t")[10]) for s in lines[1:]]
     np.testing.assert_allclose(wp_alts, path[:, 2] * 1000.0, atol=1e-3)
+
+
+def _plotly_traces(text):
+    """The traces of the page's figure, decoded from its ``Plotly.newPlot`` call (plotly
+    stores number arrays as base64 of their bytes with a dtype)."""
+    call = re.search(r'Plotly\.newPlot\(\s*"uavjax-view",\s*', text)
+    traces, _ = json.JSONDecoder().raw_decode(text, call.end())
+
+    def values(v):
+        if isinstance(v, dict):
+            return np.frombuffer(base64.b64decode(v["bdata"]), dtype=np.dtype(v["dtype"]))
+        return np.asarray(v, float)
+
+    return {t.get("name"): {k: values(t[k]) for k in ("x", "y", "z") if k in t} for t in traces}
+
+
+def test_html_view_holds_the_chosen_path_and_the_front(easy_run, tmp_path):
+    out = tmp_path / "html"
+    rc, stdout, err = main(easy_run["file"], *TINY, "--no-plot", "--html", "--out", out)
+    assert rc == 0, err
+    summary = json.loads((out / "summary.json").read_text())
+    ref = _reference(easy_run["out"], easy_run["scenario"])  # same seed: the same sweep
+    m, member = summary["median_run"], summary["chosen"]["member"]
+    assert m == ref["median"] and member == ref["runs"][m]["cknee"]
+    page = out / "easy-ansga3-pps.html"
+    assert f"view: {page}" in stdout
+    tr = _plotly_traces(page.read_text(encoding="utf-8"))
+    # the 3-D line is the chosen path as rebuilt here from populations.npz
+    path = ref["runs"][m]["paths"][member]
+    got = np.stack([tr["chosen path"][k] for k in "xyz"], axis=1)
+    np.testing.assert_allclose(got, path, rtol=1e-6, atol=1e-6)
+    # the front panel holds the median run's feasible front, the chosen member marked
+    r = ref["runs"][m]
+    front = np.stack([tr["front"]["x"], tr["front"]["y"]], axis=1)
+    np.testing.assert_allclose(np.sort(front, axis=0), np.sort(r["f"][r["front"]], axis=0), rtol=1e-6)
+    np.testing.assert_allclose([tr["chosen"]["x"][0], tr["chosen"]["y"][0]], r["f"][member], rtol=1e-6)
 
 
 @pytest.mark.parametrize("pick", [0, 1])
