@@ -228,12 +228,16 @@ def test_not_certified_front_says_so_and_export_needs_force(tmp_path):
     assert_one_line(rc, err, "--export", "no certified path")
     assert sum("NOT CERTIFIED" in s for s in stdout.splitlines()) == 1
     assert "runs with certified path  0/3" in stdout
+    # the knees are feasible (the paper model says so) but none is certified
+    assert _printed(stdout, "runs ended feasible") == "3/3"
+    assert _printed(stdout, "knee paths certified") == "0/3"
     assert not os.path.exists(out) and not os.path.exists(f"{out}.partial")
     rc, stdout, err = main(scen, *TINY, "--no-plot", "--model", "paper", "--export", "geojson",
                            "--force", "--out", out)
     assert rc == 0, err
     summary = json.loads((out / "summary.json").read_text())
     assert summary["chosen"]["certified"] is False and summary["certified_runs"] == 0
+    assert summary["certified_knees"] == 0
     doc = json.loads((out / "ridge-ansga3-pps.geojson").read_text())
     assert "FORCED EXPORT" in json.dumps(doc)
 
