@@ -167,8 +167,10 @@ def test_other_compositions_run_as_registered(tiny_runs, name):
     ref = [evaluate_one(p, sc, tie=2e-5) for p in paths]
     ok = ~np.array([r[4] for r in ref])
     assert ok.mean() > 0.8
-    np.testing.assert_allclose(res.cv.reshape(-1)[ok], np.array([r[1].sum() for r in ref])[ok],
-                               rtol=1e-4, atol=1e-5)
+    g_ref = np.array([r[1] for r in ref])[ok]
+    np.testing.assert_allclose(res.cv.reshape(-1)[ok], g_ref.sum(axis=1), rtol=1e-4, atol=1e-5)
+    # with teeth: infeasible members are compared too, by the terms the runs violate
+    assert (g_ref.sum(axis=1) > 0).mean() > 0.2, (g_ref > 0).mean(axis=0)
     lo, hi = np.asarray(sc.lower), np.asarray(sc.upper)
     x = res.decisions.reshape(2, TINY["pop_size"], -1, 3)
     assert (x >= lo - 1e-6).all() and (x <= hi + 1e-6).all()
