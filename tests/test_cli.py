@@ -153,6 +153,21 @@ def test_each_export_format_holds_the_chosen_path(easy_run):
     assert lines[0] == "QGC WPL 110" and len(lines) == 1 + path.shape[0]
     wp_alts = [float(s.split("\t")[10]) for s in lines[1:]]
     np.testing.assert_allclose(wp_alts, path[:, 2] * 1000.0, atol=1e-3)
+    # GeoJSON: the path's line, its altitudes, and its legs measured on the ellipsoid by
+    # pyproj's geodesic: the plane's legs up to the projection's scale, below 1.2e-3 on a
+    # 300 km map (another member's legs differ by far more).
+    import pyproj
+
+    doc = json.loads((out / "easy-ansga3-pps.geojson").read_text())
+    line = next(f["geometry"]["coordinates"] for f in doc["features"] if f["geometry"]["type"] == "LineString")
+    lon, lat, alt = np.asarray(line, float).T
+    np.testing.assert_allclose(alt, path[:, 2] * 1000.0, atol=1e-3)
+    _, _, legs = pyproj.Geod(ellps="WGS84").inv(lon[:-1], lat[:-1], lon[1:], lat[1:])
+    plane = np.linalg.norm(np.diff(path[:, :2], axis=0), axis=1) * 1000.0
+    np.testing.assert_allclose(legs, plane, rtol=1.2e-3, atol=0.05)
+    others = [r["paths"][r["cknee"]] for i, r in enumerate(ref["runs"]) if i != m]
+    for o in others:
+        assert np.abs(np.linalg.norm(np.diff(o[:, :2], axis=0), axis=1) * 1000.0 - legs).max() > 100.0
 
 
 def _plotly_traces(text):
