@@ -153,6 +153,21 @@ def test_batch_shapes_and_reasons_index():
     assert any("no-fly" in r for r in c.reasons((1, 0)))
 
 
+@pytest.mark.parametrize("name", ["scenario3", "jacksboro_geo"])
+def test_empty_batch_gives_empty_fields(name):
+    # Circles (scenario3) and polygons with a circle (the geographic example): an empty batch
+    # must give empty fields, not a failed reshape in the zone terms.
+    if name == "jacksboro_geo":
+        from pathlib import Path
+
+        sc = scenarios.load(Path(__file__).resolve().parents[1] / "examples" / "jacksboro_geo.toml")
+    else:
+        sc = scenarios.get(name)
+    c = problem.certify(np.zeros((0, sc.n_waypoints, 3)), sc)
+    assert c.certified.shape == (0,) and c.nofly_margin.shape == (0,)
+    assert c.clearance_margin.shape == (0,)
+
+
 def test_certify_agrees_with_dense_sampling_on_random_paths():
     # On random paths, nofly_margin equals a brute-force closest approach over 20001 points
     # per segment (to that grid's resolution).
