@@ -37,10 +37,13 @@ Readings of details the text leaves open are listed in ``docs/paper-notes.md`` (
 
 from __future__ import annotations
 
+import math
 from typing import NamedTuple
 
 import jax
+import jax.extend.random as jex_random
 import jax.numpy as jnp
+import numpy as np
 
 from uavjax.algorithms import polygon_variation
 from uavjax.engine import operators
@@ -153,6 +156,83 @@ def n_mutations(n_waypoints: int, local_rate: float) -> int:
     return max(int(round(float(n_waypoints) * float(local_rate))), 0)
 
 
+# ------------------------------------------------------------------ random numbers
+# XLA's CPU backend gets jax's threefry hash as a rolled loop of five rounds (to save compile
+# time), and each loop iteration costs a dozen small kernel launches: the mutation's twenty or
+# so generator calls came to a fifth of its run time. The same hash, unrolled, is one fused
+# elementwise kernel per call. The functions below are the partitionable threefry of
+# ``jax.random`` (jax's default since 0.5) written out, so every number drawn from a key
+# wrapped by :func:`_unrolled_key` has the same bits as from the plain key.
+
+_ROTATIONS = ((13, 15, 26, 6), (17, 29, 16, 24))
+
+
+def _threefry2x32(k1, k2, x1, x2):
+    """Threefry-2x32 with 20 rounds (Salmon et al. 2011), as ``jax.random`` computes it."""
+    ks = (k1, k2, k1 ^ k2 ^ np.uint32(0x1BD11BDA))
+    x1 = x1 + ks[0]
+    x2 = x2 + ks[1]
+    for i in range(5):
+        for r in _ROTATIONS[i % 2]:
+            x1 = x1 + x2
+            x2 = (jax.lax.shift_left(x2, np.uint32(r))
+                  | jax.lax.shift_right_logical(x2, np.uint32(32 - r))) ^ x1
+        x1 = x1 + ks[(i + 1) % 3]
+        x2 = x2 + ks[(i + 2) % 3] + np.uint32(i + 1)
+    return x1, x2
+
+
+def _counts(shape):
+    """The 64-bit element counters ``0 .. size - 1`` as (high, low) uint32 words."""
+    size = int(np.prod(shape, dtype=np.int64))
+    if size >= 2**32:
+        raise ValueError(f"uav_variation: random array of {size} elements, at most 2**32 - 1")
+    return jnp.zeros(shape, jnp.uint32), jax.lax.iota(jnp.uint32, size).reshape(shape)
+
+
+def _split(key, shape):
+    b1, b2 = _threefry2x32(key[0], key[1], *_counts(shape))
+    return jnp.stack([b1, b2], axis=-1)
+
+
+def _fold_in(key, data):
+    b1, b2 = _threefry2x32(key[0], key[1], jnp.uint32(0), jnp.asarray(data, jnp.uint32))
+    return jnp.stack([b1, b2])
+
+
+def _random_bits(key, bit_width, shape):
+    b1, b2 = _threefry2x32(key[0], key[1], *_counts(shape))
+    if bit_width == 64:
+        return jax.lax.shift_left(b1.astype(jnp.uint64), jnp.uint64(32)) | b2.astype(jnp.uint64)
+    return (b1 ^ b2).astype({8: jnp.uint8, 16: jnp.uint16, 32: jnp.uint32}[bit_width])
+
+
+def _seed(seed):
+    seed = jnp.asarray(seed)
+    high = (jax.lax.shift_right_logical(seed, jnp.asarray(32, seed.dtype))
+            if seed.dtype.itemsize == 8 else jnp.zeros((), seed.dtype))
+    return jnp.stack([high.astype(jnp.uint32), seed.astype(jnp.uint32)])
+
+
+_UNROLLED = jex_random.define_prng_impl(
+    key_shape=(2,), seed=_seed, split=_split, random_bits=_random_bits, fold_in=_fold_in,
+    name="threefry2x32_unrolled", tag="fu")
+
+
+def _unrolled_key(key: jax.Array) -> jax.Array:
+    """``key`` on the unrolled hash (same bits); unchanged where that would not hold (another
+    generator, or jax's non-partitionable threefry)."""
+    if not jax.config.jax_threefry_partitionable:
+        return key
+    if jnp.issubdtype(key.dtype, jax.dtypes.prng_key):
+        if str(jax.random.key_impl(key)) != "threefry2x32":
+            return key
+        key = jax.random.key_data(key)
+    if key.shape[-1:] != (2,) or key.dtype != jnp.uint32:
+        return key
+    return jax.random.wrap_key_data(key, impl=_UNROLLED)
+
+
 class _Draws(NamedTuple):
     """The random numbers of one draw of Algorithm 3 for every child (leading axis ``N``).
 
@@ -188,10 +268,39 @@ def _draw(key: jax.Array, n: int, n_w: int, n_par: int) -> _Draws:
     )
 
 
+def _parent_point(d: _Draws, parents_paths: jax.Array) -> jax.Array:
+    """``x_r (N, 2)``: waypoint ``j_i`` of a parent other than index ``i`` (the brief's
+    "another individual"). The parents do not change over the draws, so
+    :func:`preference_mutation` takes these for all draws before its loop."""
+    n_par = parents_paths.shape[0]
+    rows = jnp.arange(d.j.shape[0])
+    r = jnp.where(d.r >= rows % n_par, d.r + 1, d.r) if n_par > 1 else jnp.zeros_like(d.r)
+    return parents_paths[r, d.j, :2]
+
+
+# ------------------------------------------------------------------ pool members
+
 def _running_counts(masks: jax.Array) -> jax.Array:
     """``csum[p, m, c]`` = members ``0 .. m`` with ``masks[p, :, c]`` True (int32, like
-    ``masks (P, N, N_w)``); the last row holds the column counts."""
-    return jnp.cumsum(masks.astype(jnp.int32), axis=1)
+    ``masks (P, N, N_w)``); the last row holds the column counts.
+
+    In two levels, blocks of about ``sqrt(N)`` members: running sums inside each block and
+    over the block totals, each a short chain of elementwise adds. ``jnp.cumsum`` becomes a
+    reduce-window on XLA's CPU backend, which runs several times slower at these sizes.
+    """
+    x = masks.astype(jnp.int32)
+    p, n, c = x.shape
+    b = max(int(math.isqrt(max(n - 1, 0))) + 1, 1)
+    nb = -(-n // b)
+    x = jnp.pad(x, ((0, 0), (0, nb * b - n), (0, 0))).reshape(p, nb, b, c)
+    inner = [x[:, :, 0]]
+    for s in range(1, b):
+        inner.append(inner[-1] + x[:, :, s])
+    before = [jnp.zeros_like(inner[-1][:, 0])]
+    for s in range(1, nb):
+        before.append(before[-1] + inner[-1][:, s - 1])
+    out = jnp.stack(inner, axis=2) + jnp.stack(before, axis=1)[:, :, None]
+    return out.reshape(p, nb * b, c)[:, :n]
 
 
 def _pick(csum, pool, j, u) -> jax.Array:
@@ -215,40 +324,65 @@ def _pick(csum, pool, j, u) -> jax.Array:
     return jnp.where(count > 0, lo, 0)
 
 
+# ------------------------------------------------------------------ zones
+
+def _zone_columns(scenario: Scenario):
+    """The circles as Python-indexed columns ``(cx, cy, r)``: a loop over the few zones keeps
+    every operation elementwise over the waypoints (a reduction over a short minor axis is
+    handed by XLA's CPU backend to a library kernel that costs more than the arithmetic)."""
+    z = scenario.zones_r.shape[0]
+    return [(scenario.zones_xy[k, 0], scenario.zones_xy[k, 1], scenario.zones_r[k])
+            for k in range(z)]
+
+
+def _zone_distance(xy, cx, cy):
+    dx = xy[..., 0] - cx
+    dy = xy[..., 1] - cy
+    return jnp.sqrt(dx * dx + dy * dy)
+
+
 def _outside_zones(xy: jax.Array, scenario: Scenario) -> jax.Array:
     """True where the points ``(..., 2)`` lie outside (or on) every no-fly circle."""
-    if scenario.zones_r.shape[0] == 0:
-        return jnp.ones(xy.shape[:-1], bool)
-    d = jnp.linalg.norm(xy[..., None, :] - scenario.zones_xy, axis=-1)
-    return jnp.all(d >= scenario.zones_r, axis=-1)
+    ok = jnp.ones(xy.shape[:-1], bool)
+    for cx, cy, r in _zone_columns(scenario):
+        ok = ok & (_zone_distance(xy, cx, cy) >= r)
+    return ok
 
 
 def _zone_point(u_flip: jax.Array, n_angle: jax.Array, xy: jax.Array, scenario: Scenario,
                 theta_scale, margin=0.0) -> jax.Array:
     """Formula 18 for each waypoint ``xy (N, 2)``: a point on the circle of the zone it is
-    deepest in (smallest ``d / r``; for a waypoint inside no zone, whose segment violates
-    elsewhere, the zone it is relatively nearest), at angle ``N(0,1) theta`` or
-    ``pi + N(0,1) theta``, ``theta`` = the waypoint's bearing from the zone's centre
+    deepest in (smallest ``d / r``, the first such; for a waypoint inside no zone, whose
+    segment violates elsewhere, the zone it is relatively nearest), at angle ``N(0,1) theta``
+    or ``pi + N(0,1) theta``, ``theta`` = the waypoint's bearing from the zone's centre
     (``u_flip`` uniform and ``n_angle`` standard normal, one per waypoint)."""
-    if scenario.zones_r.shape[0] == 0:
+    zones = _zone_columns(scenario)
+    if not zones:
         return xy  # no zone to move to; only reachable with hand-made masks
-    delta = xy[:, None, :] - scenario.zones_xy  # (N, Z, 2)
-    d = jnp.linalg.norm(delta, axis=-1)
-    r_all = scenario.zones_r
-    # zero-radius zones are padding (see UAVProblem): never the zone to move to
-    ratio = jnp.where(r_all > 0, d / jnp.where(r_all > 0, r_all, 1.0), jnp.inf)
-    k = jnp.argmin(ratio, axis=1)
-    c = scenario.zones_xy[k]
-    r = scenario.zones_r[k]
-    dk = xy - c
-    theta = jnp.arctan2(dk[:, 1], dk[:, 0])  # atan2(0, 0) = 0: finite at the centre
+    best = cx = cy = r = None
+    for zx, zy, zr in zones:
+        # zero-radius zones are padding (see UAVProblem): never the zone to move to
+        ratio = jnp.where(zr > 0, _zone_distance(xy, zx, zy) / jnp.where(zr > 0, zr, 1.0),
+                          jnp.inf)
+        if best is None:
+            best = ratio
+            cx, cy, r = (jnp.broadcast_to(v, ratio.shape) for v in (zx, zy, zr))
+            continue
+        closer = ratio < best
+        best = jnp.where(closer, ratio, best)
+        cx, cy, r = (jnp.where(closer, v, w) for v, w in ((zx, cx), (zy, cy), (zr, r)))
+    theta = jnp.arctan2(xy[:, 1] - cy, xy[:, 0] - cx)  # atan2(0, 0) = 0: finite at the centre
     flip = u_flip > 0.5  # Formula 18's "if rand > 0.5": angle 0-based
     a = jnp.where(flip, 0.0, jnp.pi) + n_angle * theta * theta_scale
-    return c + (r * (1.0 + margin))[:, None] * jnp.stack([jnp.cos(a), jnp.sin(a)], axis=1)
+    rad = r * (1.0 + margin)
+    return jnp.stack([cx + rad * jnp.cos(a), cy + rad * jnp.sin(a)], axis=1)
 
 
-def _segment_altitude(paths, rows, j, new_xy, scenario: Scenario) -> jax.Array:
-    """The lowest altitude of waypoint ``j`` at ``new_xy`` keeping both adjacent segments clear.
+# ------------------------------------------------------------------ altitude
+
+def _segment_altitude(prev, nxt, j, new_xy, scenario: Scenario) -> jax.Array:
+    """The lowest altitude ``(N,)`` of waypoint ``j`` at ``new_xy`` keeping both adjacent
+    segments clear; ``prev``, ``nxt``: waypoints ``j - 1`` and ``j + 1``, ``(N, 3)``.
 
     Segment ``j-1 -> j`` is sampled at ``t = m / n`` (``m = 1..n``) with altitude
     ``z_a + t (z - z_a)``, which clears ``h(p_t) + c`` iff ``z >= z_a + (h(p_t) + c - z_a) / t``;
@@ -258,12 +392,14 @@ def _segment_altitude(paths, rows, j, new_xy, scenario: Scenario) -> jax.Array:
     safe model ``c`` also carries what that model requires beyond it: the segment's
     between-sample margin and the float32 allowance, and the outgoing segment is sampled at
     ``t = 0`` too (the waypoint itself, under the outgoing segment's margin).
+
+    The layout (samples on the minor axis) and the reductions are kept as they were when
+    the results were first recorded: XLA rewrites the divisions by ``t`` into products with
+    ``1 / t`` depending on the shapes around them, which moves the last bit.
     """
     safe = scenario.constraint_model == "safe"
     n_m = scenario.n_samples_safe if safe else scenario.n_samples
     t = jnp.arange(1, n_m + 1, dtype=jnp.float32) / n_m
-    prev = paths[rows, j - 1]
-    nxt = paths[rows, j + 1]
     p_in = prev[:, None, :2] + t[None, :, None] * (new_xy[:, None, :] - prev[:, None, :2])
     t_out = jnp.concatenate([jnp.zeros(1, t.dtype), t[:-1]]) if safe else t[:-1]
     p_out = new_xy[:, None, :] + t_out[None, :, None] * (nxt[:, None, :2] - new_xy[:, None, :])
@@ -283,6 +419,8 @@ def _segment_altitude(paths, rows, j, new_xy, scenario: Scenario) -> jax.Array:
     need_out = (h_out + c_out - t_out[None, :] * nxt[:, 2:3]) / (1.0 - t_out[None, :])
     return jnp.maximum(jnp.max(need_in, axis=1), jnp.max(need_out, axis=1, initial=-jnp.inf))
 
+
+# ------------------------------------------------------------------ one draw
 
 def mutation_step(
     key: jax.Array,
@@ -319,37 +457,33 @@ def mutation_step(
       the ``RULE_*`` codes), ``xp`` (N, 2), ``xr`` (N, 2), ``x`` (N, 2) (the waypoint before).
     """
     n, n_w, _ = paths.shape
-    d = _draw(key, n, n_w, parents_paths.shape[0])
-    fixed = _running_counts(jnp.stack([q5, q3]))
-    return _step(d, fixed, paths, parents_paths, q3b, q5b, push, scenario, params)
+    d = _draw(_unrolled_key(key), n, n_w, parents_paths.shape[0])
+    counts = _running_counts(jnp.stack([q5, q3, q5b, q3b]))
+    paths, q3b, q5b, _, info = _step(d, _parent_point(d, parents_paths), counts, paths, q3b,
+                                     q5b, push, scenario, params)
+    return paths, q3b, q5b, info
 
 
-def _step(d: _Draws, fixed, paths, parents_paths, q3b, q5b, push, scenario: Scenario,
-          params: PMParams):
-    """:func:`mutation_step` on drawn numbers ``d``; ``fixed`` = :func:`_running_counts` of
-    ``(q5, q3)``, which stay the same over a child's draws."""
-    n, n_w, _ = paths.shape
-    n_par = parents_paths.shape[0]
-    rows = jnp.arange(n)
+class _Choice(NamedTuple):
+    """Which rule each child's draw takes (Algorithms 3 and 4)."""
+
+    nofly: jax.Array  # bool, Formula 18's branch (pull, waypoint not in q5'(j))
+    terrain: jax.Array  # bool, Formula 19's branch (pull, in q5'(j), not in q3'(j))
+    rule: jax.Array  # int32, RULE_*
+    member: jax.Array  # int32, the pool member drawn (meaningful for RULE_MEMBER/BACKUP)
+
+
+def _choose(d: _Draws, counts, in_q5b, in_q3b, push, params: PMParams) -> _Choice:
+    """Algorithm 3's branch and Algorithm 4 on the arrays of the branch taken (column
+    ``j_i``). ``counts``: :func:`_running_counts` of the pools ``q5, q3, q5', q3'``."""
+    n = counts.shape[1]
     j = d.j
-    # x_r: a parent other than index i (the brief's "another individual").
-    r = jnp.where(d.r >= rows % n_par, d.r + 1, d.r) if n_par > 1 else jnp.zeros_like(d.r)
-    xy = paths[..., :2]
-    x = xy[rows, j]
-    xr = parents_paths[r, j, :2]
-    mid = 0.5 * (xy[rows, j - 1] + xy[rows, j + 1])  # Formula 17
-
     pull = ~jnp.asarray(push, bool)
-    in_q5b, in_q3b = q5b[rows, j], q3b[rows, j]
     nofly = pull & ~in_q5b
     terrain = pull & in_q5b & ~in_q3b
-
-    # Algorithm 4 on the arrays of the branch taken (column j_i): pools 0, 1 = q5, q3 and
-    # 2, 3 = their backups q5', q3'.
-    csum = jnp.concatenate([fixed, _running_counts(jnp.stack([q5b, q3b]))])
     branch = jnp.where(nofly, 0, 1)
-    size_q = csum[branch, n - 1, j]
-    size_qb = csum[branch + 2, n - 1, j]
+    size_q = counts[branch, n - 1, j]
+    size_qb = counts[branch + 2, n - 1, j]
     p_backup = jnp.exp(-3.0 * size_qb / n)
     p_backup = jnp.where(jnp.asarray(params.backup_complement, bool), 1.0 - p_backup, p_backup)
     use_backup = (d.u_backup < p_backup) & (size_qb > 0)
@@ -357,48 +491,78 @@ def _step(d: _Draws, fixed, paths, parents_paths, q3b, q5b, push, scenario: Scen
     has_q = size_q > 0
     from_member = has_q & ~line21
     from_backup = (has_q & line21) | (~has_q & use_backup)
-    member = _pick(csum, jnp.where(from_member, branch, branch + 2), j, d.u_member)
-    xp_member = xy[member, j]
+    member = _pick(counts, jnp.where(from_member, branch, branch + 2), j, d.u_member)
+    rule = jnp.where(nofly, RULE_NOFLY, jnp.where(terrain, RULE_TERRAIN, RULE_LINE))
+    rule = jnp.where((nofly | terrain) & from_member, RULE_MEMBER, rule)
+    rule = jnp.where((nofly | terrain) & from_backup, RULE_BACKUP, rule)
+    return _Choice(nofly, terrain, rule, member)
 
+
+def _preference_point(d: _Draws, choice: _Choice, xy, win, scenario: Scenario,
+                      params: PMParams) -> jax.Array:
+    """``x_p (N, 2)`` by the rule chosen: Formula 17, 18 or 19, or a pool member's waypoint.
+    ``xy``: the children's ``(N, N_w, 2)``; ``win``: waypoints ``j - 1, j, j + 1``."""
+    x = win[:, 1, :2]
+    mid = 0.5 * (win[:, 0, :2] + win[:, 2, :2])  # Formula 17
+    xp_member = xy[choice.member, d.j]
     span = scenario.upper[:2] - scenario.lower[:2]
     gauss = x + params.sigma_terrain * span * d.n_terrain  # Formula 19
     circle = _zone_point(d.u_flip, d.n_angle, x, scenario, params.theta_scale,
                          params.zone_margin)  # Formula 18
     circle = polygon_variation.zone_point(d.k_polygon, x, circle, scenario, params.zone_margin)
-
-    rule = jnp.where(nofly, RULE_NOFLY, jnp.where(terrain, RULE_TERRAIN, RULE_LINE))
-    rule = jnp.where((nofly | terrain) & from_member, RULE_MEMBER, rule)
-    rule = jnp.where((nofly | terrain) & from_backup, RULE_BACKUP, rule)
-    rc = rule[:, None]
-    xp = jnp.select(
+    rc = choice.rule[:, None]
+    return jnp.select(
         [rc == RULE_NOFLY, rc == RULE_TERRAIN, rc >= RULE_MEMBER],
         [circle, gauss, xp_member],
         mid,
     )
 
-    # Formula 16.
+
+def _new_waypoint(xp, xr, win, j, scenario: Scenario, params: PMParams):
+    """Formula 16 with the altitude rule: the new waypoint ``(N, 3)`` and the ground height
+    under it."""
+    x = win[:, 1, :2]
     new_xy = xp + params.F * (xr - x)
     do_clip = jnp.asarray(params.clip, bool)
     new_xy = jnp.where(do_clip, jnp.clip(new_xy, scenario.lower[:2], scenario.upper[:2]), new_xy)
+    # Not batched with the segment samples' heights: the vectorised kernel can round the
+    # last bit differently from this one, and the results are kept bit for bit.
     ground = height(new_xy[:, 0], new_xy[:, 1], scenario.terrain)
     z = ground + scenario.h_min
     if params.altitude == "segment":
-        z = jnp.maximum(z, _segment_altitude(paths, rows, j, new_xy, scenario))
+        z = jnp.maximum(z, _segment_altitude(win[:, 0], win[:, 2], j, new_xy, scenario))
     elif params.altitude != "point":
         raise ValueError(f"PMParams.altitude must be 'segment' or 'point', got {params.altitude!r}")
     z = z + params.z_margin
     z = jnp.where(do_clip, jnp.clip(z, scenario.lower[2], scenario.upper[2]), z)
-    new = jnp.concatenate([new_xy, z[:, None]], axis=1)
+    return jnp.concatenate([new_xy, z[:, None]], axis=1), ground
+
+
+def _step(d: _Draws, xr, counts, paths, q3b, q5b, push, scenario: Scenario, params: PMParams):
+    """:func:`mutation_step` on drawn numbers ``d`` and parent points ``xr``; ``counts`` =
+    :func:`_running_counts` of ``(q5, q3, q5b, q3b)``. Returns the counts with the backups'
+    part updated too, for the next draw."""
+    n = paths.shape[0]
+    rows = jnp.arange(n)
+    j = d.j
+    win = paths[rows[:, None], j[:, None] + jnp.arange(-1, 2)]  # waypoints j - 1, j, j + 1
+    in_q5b, in_q3b = q5b[rows, j], q3b[rows, j]
+    choice = _choose(d, counts, in_q5b, in_q3b, push, params)
+    xp = _preference_point(d, choice, paths[..., :2], win, scenario, params)
+    new, ground = _new_waypoint(xp, xr, win, j, scenario, params)
     paths = paths.at[rows, j].set(new)
 
     # Backup arrays (Algorithm 3 lines 15, 22-23): only a new waypoint that itself satisfies
     # the constraint joins (the text: "we add new individuals that satisfy the constraints").
+    new_xy = new[:, :2]
     ok5 = _outside_zones(new_xy, scenario) & polygon_variation.outside_polygons(new_xy, scenario)
-    ok3 = z >= ground + scenario.h_min - 1e-5 * jnp.maximum(1.0, jnp.abs(ground))
-    q5b = q5b.at[rows, j].set(in_q5b | (nofly & ok5))
-    q3b = q3b.at[rows, j].set(in_q3b | (terrain & ok3))
-    info = {"j": j, "rule": rule, "xp": xp, "xr": xr, "x": x}
-    return paths, q3b, q5b, info
+    ok3 = new[:, 2] >= ground + scenario.h_min - 1e-5 * jnp.maximum(1.0, jnp.abs(ground))
+    q5b = q5b.at[rows, j].set(in_q5b | (choice.nofly & ok5))
+    q3b = q3b.at[rows, j].set(in_q3b | (choice.terrain & ok3))
+    counts = jax.lax.dynamic_update_slice(counts, _running_counts(jnp.stack([q5b, q3b])),
+                                          (2, 0, 0))
+    info = {"j": j, "rule": choice.rule, "xp": xp, "xr": xr, "x": win[:, 1, :2]}
+    return paths, q3b, q5b, counts, info
 
 
 def preference_mutation(
@@ -414,14 +578,15 @@ def preference_mutation(
     """Algorithm 3 lines 4-31: ``n = round(N_w P_l)`` preference-point mutations per child.
 
     Draw ``t`` of every child runs at once (:func:`mutation_step` with the key
-    ``fold_in(key, t)``; its random numbers for all ``n`` draws are made before the loop, the
-    same bits); a ``lax.scan`` runs the ``n`` draws in order, so the draws of one child are sequential exactly as in the paper
-    (each sees the waypoints and the backup arrays left by the previous ones). Relaxed: the
-    paper loops child by child, so child ``i`` would also see the backup entries and mutated
-    waypoints of children ``< i``; here draw ``t`` sees everything done in draws ``< t`` by
-    every child, but not what other children do in the same draw ``t``. The paper's order of
-    children is arbitrary, so this is one more arbitrary interleaving; what changes is only
-    how soon a repaired waypoint becomes available to others, by at most one draw.
+    ``fold_in(key, t)``; its random numbers and parent points for all ``n`` draws are made
+    before the loop, the same bits); a ``lax.scan`` runs the ``n`` draws in order, so the
+    draws of one child are sequential exactly as in the paper (each sees the waypoints and
+    the backup arrays left by the previous ones). Relaxed: the paper loops child by child,
+    so child ``i`` would also see the backup entries and mutated waypoints of children
+    ``< i``; here draw ``t`` sees everything done in draws ``< t`` by every child, but not
+    what other children do in the same draw ``t``. The paper's order of children is
+    arbitrary, so this is one more arbitrary interleaving; what changes is only how soon a
+    repaired waypoint becomes available to others, by at most one draw.
 
     Args:
       key: PRNG key.
@@ -439,18 +604,21 @@ def preference_mutation(
     parents_paths = _paths_of(parents, scenario)
     n, n_w, _ = children_paths.shape
     n_draws = n_mutations(n_w, params.local_rate)
+    key = _unrolled_key(key)
     draws = jax.vmap(lambda t: _draw(jax.random.fold_in(key, t), n, n_w, parents_paths.shape[0]))(
         jnp.arange(n_draws, dtype=jnp.uint32))
-    fixed = _running_counts(jnp.stack([q5, q3]))
-
-    def body(carry, d):
-        paths, q3b, q5b = carry
-        paths, q3b, q5b, _ = _step(d, fixed, paths, parents_paths, q3b, q5b, push, scenario,
-                                   params)
-        return (paths, q3b, q5b), None
-
+    xr = jax.vmap(_parent_point, in_axes=(0, None))(draws, parents_paths)
     # Algorithm 3 lines 4-5: the backups start as copies of q3 and q5.
-    (paths, _, _), _ = jax.lax.scan(body, (children_paths, q3, q5), draws)
+    fixed = _running_counts(jnp.stack([q5, q3]))
+    counts = jnp.concatenate([fixed, fixed])
+
+    def body(carry, drawn):
+        paths, q3b, q5b, counts = carry
+        paths, q3b, q5b, counts, _ = _step(*drawn, counts, paths, q3b, q5b, push, scenario,
+                                           params)
+        return (paths, q3b, q5b, counts), None
+
+    (paths, _, _, _), _ = jax.lax.scan(body, (children_paths, q3, q5, counts), (draws, xr))
     return paths
 
 
@@ -508,7 +676,7 @@ def uav_offspring(
     Returns:
       Children decisions ``(N, 3 (N_w - 2))``, inside the box when ``params.clip``.
     """
-    k_mate, k_cross, k_mut = jax.random.split(key, 3)
+    k_mate, k_cross, k_mut = jax.random.split(_unrolled_key(key), 3)
     n = parents.x.shape[0]
     if mating is None:
         ka, kb = jax.random.split(k_mate)
