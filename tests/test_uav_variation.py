@@ -432,3 +432,130 @@ def test_member_pick_is_kth_true_of_its_column():
         else:
             k = min(int(np.floor(u[i] * members.size)), members.size - 1)
             assert got[i] == members[k]
+
+
+def test_running_counts_equal_cumsum_for_any_population_size():
+    """The two-level running counts against NumPy's cumsum, for sizes that fill their blocks
+    exactly, leave the last block short, and degenerate (one member)."""
+    rng = np.random.default_rng(12)
+    for n in (1, 2, 7, 40, 100):
+        masks = rng.random((3, n, 5)) < 0.4
+        got = np.asarray(uv._running_counts(jnp.asarray(masks)))
+        np.testing.assert_array_equal(got, np.cumsum(masks, axis=1, dtype=np.int32), err_msg=n)
+
+
+def _random_calls(key):
+    """One call of each kind the offspring makes, from one key."""
+    kj, kr, k18, k19 = jax.random.split(key, 4)
+    k1, k2 = jax.random.split(k18)
+    return [jax.random.randint(kj, (33,), 1, 19), jax.random.randint(kr, (3, 5), 0, 99),
+            jax.random.uniform(k1, (17,)), jax.random.normal(k2, (9, 2)),
+            jax.random.bernoulli(k19, 0.3, (21,)),
+            jax.random.key_data(jax.random.fold_in(k18, 1)),
+            jax.random.key_data(jax.random.split(k19, 3))]
+
+
+_calls = jax.jit(jax.vmap(_random_calls))
+_calls_unrolled = jax.jit(jax.vmap(lambda k: _random_calls(uv._unrolled_key(k))))
+
+
+def test_unrolled_key_draws_the_same_bits():
+    """The mutation's generator (the threefry hash unrolled) gives every number that
+    jax.random gives for the same key: raw keys and typed keys, under jit and vmap."""
+    raw = jax.random.split(jax.random.PRNGKey(5), 64)
+    for keys in (raw, jax.random.wrap_key_data(raw)):
+        for a, b in zip(_calls(keys), _calls_unrolled(keys), strict=True):
+            np.testing.assert_array_equal(np.asarray(a), np.asarray(b))
+    assert not np.array_equal(_calls(raw)[2][0], _calls(raw)[2][1])  # the keys differ
+    other = jax.random.key(0, impl="rbg")  # another generator is left as it is
+    assert jax.random.key_impl(uv._unrolled_key(other)) == jax.random.key_impl(other)
+
+
+def test_zone_rules_against_numpy():
+    """Formula 18's circle point and the outside-every-zone test against a NumPy transcription,
+    with a padding zone (radius 0) that must never be chosen."""
+    sc = tiny_scenario(ZONES + ((0.0, 0.0, 0.0),))
+    n = 64
+    rng = np.random.default_rng(13)
+    xy = np.concatenate([rng.uniform(60, 290, (n - 4, 2)), [[100.0, 100.0], [250.0, 60.0],
+                                                            [145.0, 100.0], [0.0, 0.0]]])
+    xy = xy.astype(np.float32)
+    u, g = rng.random(n).astype(np.float32), rng.standard_normal(n).astype(np.float32)
+    got = np.asarray(jax.jit(uv._zone_point, static_argnums=(3,))(u, g, jnp.asarray(xy), sc, 1.0))
+    c, r = np.asarray(sc.zones_xy, np.float64), np.asarray(sc.zones_r, np.float64)
+    d = np.linalg.norm(xy[:, None, :] - c, axis=-1)
+    ratio = np.where(r > 0, d / np.where(r > 0, r, 1.0), np.inf)
+    k = np.argmin(ratio, axis=1)
+    assert set(k) == {0, 1, 2} and not np.any(k == 3)
+    theta = np.arctan2(xy[:, 1] - c[k, 1], xy[:, 0] - c[k, 0])
+    a = np.where(u > 0.5, 0.0, np.pi) + g * theta
+    want = c[k] + r[k][:, None] * np.stack([np.cos(a), np.sin(a)], axis=1)
+    np.testing.assert_allclose(got, want, rtol=0, atol=1e-3)
+    outside = np.asarray(jax.jit(uv._outside_zones)(jnp.asarray(xy), sc))
+    np.testing.assert_array_equal(outside, np.all((d >= r) | (r == 0), axis=1))
+    assert outside.any() and not outside.all()
+
+
+def _lowest_clear_altitude(prev, nxt, new_xy, j, sc, margins):
+    """Brute force in float64: bisect for the lowest altitude of the middle waypoint at which
+    every terrain sample of both segments clears its requirement (h_min; 0 on the safe
+    model's launch leg before its end; plus the safe model's margins), with the altitude
+    linear along each segment."""
+    from uavjax.terrain_bounds import FLOAT_MARGIN, height64, to64
+
+    safe = sc.constraint_model == "safe"
+    n_m = sc.n_samples_safe if safe else sc.n_samples
+    t64 = to64(sc.terrain)
+    h_min = float(sc.h_min)
+    t = np.arange(1, n_m + 1) / n_m
+    t_out = np.concatenate([[0.0], t[:-1]]) if safe else t[:-1]
+    p_in = prev[:, None, :2] + t[None, :, None] * (new_xy[:, None] - prev[:, None, :2])
+    p_out = new_xy[:, None] + t_out[None, :, None] * (nxt[:, None, :2] - new_xy[:, None])
+    h_in = height64(p_in[..., 0], p_in[..., 1], t64)
+    h_out = height64(p_out[..., 0], p_out[..., 1], t64)
+    req_in = np.where((j[:, None] == 1) & safe & (t[None] < 1.0), 0.0, h_min) + h_in
+    req_out = h_min + h_out
+    if safe:
+        req_in = req_in + margins[0][:, None] + FLOAT_MARGIN * np.maximum(1.0, np.abs(h_in) + h_min)
+        req_out = req_out + margins[1][:, None] + FLOAT_MARGIN * np.maximum(1.0, np.abs(h_out) + h_min)
+
+    def clear(z):
+        alt_in = prev[:, 2:3] + t[None] * (z[:, None] - prev[:, 2:3])
+        alt_out = z[:, None] + t_out[None] * (nxt[:, 2:3] - z[:, None])
+        return np.all(alt_in >= req_in, axis=1) & np.all(alt_out >= req_out, axis=1)
+
+    lo, hi = np.full(len(j), -1e3), np.full(len(j), 1e3)
+    for _ in range(80):
+        mid = 0.5 * (lo + hi)
+        ok = clear(mid)
+        hi, lo = np.where(ok, mid, hi), np.where(ok, lo, mid)
+    return hi
+
+
+_segment_altitude = jax.jit(uv._segment_altitude, static_argnums=(4,))
+
+
+@pytest.mark.parametrize("model", ["paper", "safe"])
+def test_segment_altitude_is_the_lowest_clear_altitude(model):
+    """The altitude rule's closed form against a bisection on the clearance of every sample
+    (half the draws at j = 1, where the safe model's launch leg only needs to clear the
+    ground). Would fail if the rule dropped the launch-leg exception, a sample, or a margin."""
+    from uavjax.terrain_bounds import segment_margin
+
+    sc = scenarios.get("scenario1", model)
+    n = 64
+    paths = np.asarray(population_paths(jax.random.key(14), n, sc), np.float64)
+    j = np.where(np.arange(n) % 2 == 0, 1, 1 + np.arange(n) % 17)
+    rows = np.arange(n)
+    prev, nxt = paths[rows, j - 1], paths[rows, j + 1]
+    new_xy = np.random.default_rng(15).uniform(20, 280, (n, 2))
+    f32 = [jnp.asarray(a, jnp.float32) for a in (prev, nxt, new_xy)]
+    got = np.asarray(_segment_altitude(f32[0], f32[1], jnp.asarray(j), f32[2], sc))
+    margins = [np.asarray(segment_margin(a, b, sc.terrain, sc.n_samples_safe), np.float64)
+               for a, b in ((f32[0][:, :2], f32[2]), (f32[2], f32[1][:, :2]))]
+    want = _lowest_clear_altitude(np.asarray(f32[0], np.float64), np.asarray(f32[1], np.float64),
+                                  np.asarray(f32[2], np.float64), j, sc, margins)
+    err = np.abs(got - want) / (1 + np.abs(want))
+    assert err.max() < 1e-4, (err.max(), int(np.argmax(err)))
+    # the draws at j = 1 are where the launch leg matters: a case that reaches it
+    assert np.ptp(got[j == 1]) > 0.1
