@@ -1,6 +1,6 @@
 """Where one ANSGA-III-PPS generation's time goes (scenario3, 30 runs of N = 100, vmapped).
 
-    python scripts/profile_step.py [--runs 30] [--warm 30] [--reps 10] [--hlo]
+    python scripts/profile_step.py [--runs 30] [--warm 30] [--reps 10] [--model paper|safe] [--hlo]
 
 Every piece is timed on the inputs it sees inside a real step (the state after ``--warm``
 generations, the pool that step builds, the survivors it keeps), with the settings the
@@ -10,6 +10,11 @@ it. The pieces are: the PPS update, the offspring (crossover + preference-point 
 the offspring's evaluation, pooling and judging (concatenation, PPS feasibility, ideal),
 NSGA-III selection, taking the survivors and normalising them, and the adaptive reference
 points. ``--hlo`` also prints the op counts of the compiled step and of its loop bodies.
+
+Each piece (and the whole step) is compiled ahead of its first call and its cold compile time
+printed: the persistent compilation cache is not enabled here, so these are fresh compiles.
+``--model`` picks the scenario's constraint model: ``paper`` (the scenario's own, the default)
+or ``safe`` (the certified model that ``uavjax.optimize`` and the CLI use by default).
 """
 
 from __future__ import annotations
@@ -29,6 +34,14 @@ from uavjax.algorithms.uav import UAVProblem
 from uavjax.engine import ga, refpoints, registry
 from uavjax.engine.core import VariationContext, concat, take
 from uavjax.engine.runner import run_keys
+
+
+def _compiled(fn, args, compile_s: dict, name: str):
+    """``fn`` compiled for ``args``, its compile time (lowering included) recorded."""
+    t = time.perf_counter()
+    out = fn.lower(*args).compile()
+    compile_s[name] = time.perf_counter() - t
+    return out
 
 
 def _once(fn, args):
@@ -86,7 +99,7 @@ def pieces(prob: UAVProblem, n: int, generations: int):
 
 def hlo_counts(fn, *args) -> dict:
     """Op counts of the optimised HLO: in all, and in each while body."""
-    text = fn.lower(*args).compile().as_text()
+    text = fn.as_text() if hasattr(fn, "as_text") else fn.lower(*args).compile().as_text()
     comps = re.split(r"\n(?=\S.*\{\s*$)", text, flags=re.M)
     out = {"ops": len(re.findall(r"^\s+\S+ = ", text, flags=re.M)),
            "while": len(re.findall(r" while\(", text)),
@@ -101,35 +114,52 @@ def hlo_counts(fn, *args) -> dict:
     return out
 
 
-def main():
-    ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
-    ap.add_argument("--runs", type=int, default=30)
-    ap.add_argument("--scenario", default="scenario3")
-    ap.add_argument("--warm", type=int, default=30, help="generations before the measured one")
-    ap.add_argument("--reps", type=int, default=10)
-    ap.add_argument("--hlo", action="store_true")
-    args = ap.parse_args()
-    print(f"jax {jax.__version__}, jaxlib {jax.lib.__version__}, device {jax.devices()[0]}")
-    n, gens = 100, 500
-    prob = UAVProblem(scenarios.get(args.scenario))
+def _warm_state(prob, n: int, gens: int, args, compile_s: dict):
+    """The registered algorithm's state after ``args.warm`` generations of ``args.runs`` runs,
+    and its compiled (vmapped) step."""
     alg = registry.build("ansga3-pps", prob, n, gens)
     keys = run_keys(0, args.runs)
     state = jax.jit(jax.vmap(alg.init, in_axes=(0, None)))(keys, alg.data)
-    step_data = jax.jit(jax.vmap(alg.step, in_axes=(0, 0, None)))
+    step_data = _compiled(jax.jit(jax.vmap(alg.step, in_axes=(0, 0, None))),
+                          (state, keys, alg.data), compile_s, "whole step")
 
     def step(state, keys):
         return step_data(state, keys, alg.data)
 
     for i in range(args.warm):
         state = step(state, jax.vmap(lambda k, i=i: jax.random.fold_in(k, i))(keys))
+    return keys, state, step, step_data
+
+
+def main():
+    ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    ap.add_argument("--runs", type=int, default=30)
+    ap.add_argument("--scenario", default="scenario3")
+    ap.add_argument("--warm", type=int, default=30, help="generations before the measured one")
+    ap.add_argument("--reps", type=int, default=10)
+    ap.add_argument("--model", choices=("paper", "safe"), default="paper")
+    ap.add_argument("--hlo", action="store_true")
+    args = ap.parse_args()
+    print(f"jax {jax.__version__}, jaxlib {jax.lib.__version__}, device {jax.devices()[0]}, "
+          f"load average {' '.join(open('/proc/loadavg').read().split()[:3])}")
+    n, gens = 100, 500
+    prob = UAVProblem(scenarios.get(args.scenario, args.model))
+    compile_s: dict[str, float] = {}
+    keys, state, step, step_data = _warm_state(prob, n, gens, args, compile_s)
     p = pieces(prob, n, gens)
+
+    def run(name, *a):
+        p[name] = _compiled(p[name], a, compile_s, name)
+        return p[name](*a)
+
     # The inputs each piece sees inside the step from `state`.
-    h = p["pps"](state)
-    off_x = p["offspring"](keys, state, h)
-    off = p["evaluate"](off_x)
-    pool, infeasible, order_cv, ideal = p["pool_judge"](state, h, off)
-    idx = p["select"](keys, pool, order_cv, infeasible, state.selection, ideal)
-    pop, fn = p["take_norm"](pool, idx, ideal)
+    h = run("pps", state)
+    off_x = run("offspring", keys, state, h)
+    off = run("evaluate", off_x)
+    pool, infeasible, order_cv, ideal = run("pool_judge", state, h, off)
+    idx = run("select", keys, pool, order_cv, infeasible, state.selection, ideal)
+    pop, fn = run("take_norm", pool, idx, ideal)
+    run("adapt", state.selection, fn)
     calls = {
         "PPS update": (p["pps"], (state,)),
         "offspring (crossover + mutation)": (p["offspring"], (keys, state, h)),
@@ -147,7 +177,8 @@ def main():
     # The minimum is the least disturbed by other processes on a shared machine.
     med = {k: min(v) for k, v in times.items()}
     n_last = int(jnp.max(jnp.sum(infeasible, axis=1)))
-    print(f"{args.runs} runs, N = {n}, after {args.warm} generations; push stage in "
+    print(f"scenario {args.scenario}, {args.model} model; {args.runs} runs, N = {n}, after "
+          f"{args.warm} generations; push stage in "
           f"{int(jnp.sum(h.push))} runs; most infeasible in a pool: {n_last}")
     for k, v in med.items():
         print(f"{k:36s} {v:8.2f} ms (min of {args.reps}; median "
@@ -155,9 +186,10 @@ def main():
     total = sum(v for k, v in med.items() if k != "whole step")
     print(f"{'sum of the pieces':36s} {total:8.2f} ms")
     print(f"{'whole step - sum':36s} {med['whole step'] - total:8.2f} ms")
+    print("cold compile: " + ", ".join(f"{k} {v:.1f} s" for k, v in compile_s.items()))
     if args.hlo:
         for k, (f, a) in calls.items():
-            print(k, hlo_counts(f, *a))
+            print(k, hlo_counts(step_data if k == "whole step" else f, *a))
 
 
 if __name__ == "__main__":
