@@ -158,9 +158,9 @@ def n_mutations(n_waypoints: int, local_rate: float) -> int:
 
 # ------------------------------------------------------------------ random numbers
 # XLA's CPU backend gets jax's threefry hash as a rolled loop of five rounds (to save compile
-# time), and each loop iteration costs a dozen small kernel launches: the mutation's twenty or
-# so generator calls came to a fifth of its run time. The same hash, unrolled, is one fused
-# elementwise kernel per call. The functions below are the partitionable threefry of
+# time), and each loop iteration costs a dozen small kernel launches: in a profile of the
+# 30-run offspring the generator's loops took about a tenth of its run time. The same hash,
+# unrolled, is one fused elementwise kernel per call. The functions below are the partitionable threefry of
 # ``jax.random`` (jax's default since 0.5) written out, so every number drawn from a key
 # wrapped by :func:`_unrolled_key` has the same bits as from the plain key.
 
@@ -269,7 +269,7 @@ def _draw(key: jax.Array, n: int, n_w: int, n_par: int) -> _Draws:
 
 
 def _parent_point(d: _Draws, parents_paths: jax.Array) -> jax.Array:
-    """``x_r (N, 2)``: waypoint ``j_i`` of a parent other than index ``i`` (the brief's
+    """``x_r (N, 2)``: waypoint ``j_i`` of a parent other than index ``i`` (the paper's
     "another individual"). The parents do not change over the draws, so
     :func:`preference_mutation` takes these for all draws before its loop."""
     n_par = parents_paths.shape[0]
@@ -394,8 +394,9 @@ def _segment_altitude(prev, nxt, j, new_xy, scenario: Scenario) -> jax.Array:
     ``t = 0`` too (the waypoint itself, under the outgoing segment's margin).
 
     The layout (samples on the minor axis) and the reductions are kept as they were when
-    the results were first recorded: XLA rewrites the divisions by ``t`` into products with
-    ``1 / t`` depending on the shapes around them, which moves the last bit.
+    the results were first recorded: with the samples leading, some altitudes of a vmapped
+    sweep moved by one float32 step (XLA turns the divisions by ``t`` into products with
+    ``1 / t`` in some layouts and not in others).
     """
     safe = scenario.constraint_model == "safe"
     n_m = scenario.n_samples_safe if safe else scenario.n_samples
