@@ -153,12 +153,6 @@ def normalise(F: jax.Array, mask: jax.Array, ideal: jax.Array) -> jax.Array:
     return T / a[None, :]
 
 
-def perpendicular_distance(Fn: jax.Array, points: jax.Array) -> jax.Array:
-    """``(N, C)`` distance from each ``Fn_i`` to the line through the origin and ``points_j``
-    (see :func:`_perpendicular_sq`)."""
-    return jnp.sqrt(_perpendicular_sq(Fn, points))
-
-
 def _perpendicular_sq(Fn: jax.Array, points: jax.Array) -> jax.Array:
     """``(N, C)`` squared distance from each ``Fn_i`` to the line through the origin and ``points_j``:
 
@@ -207,6 +201,67 @@ def niche_counts(assoc: jax.Array, mask: jax.Array, capacity: int) -> jax.Array:
     return jnp.zeros((capacity,), jnp.int32).at[assoc].add(mask.astype(jnp.int32))
 
 
+def _same_rows(a: jax.Array, b: jax.Array) -> jax.Array:
+    """``(len(a), len(b))``: the integer rows agree in every coordinate."""
+    eq = a[:, 0][:, None] == b[:, 0][None, :]
+    for j in range(1, a.shape[1]):
+        eq = eq & (a[:, j][:, None] == b[:, j][None, :])
+    return eq
+
+
+def _rounded(points: jax.Array) -> jax.Array:
+    """The integer rows PlatEMO's duplicate test compares (``round(Z * 1e4)``)."""
+    return jnp.round(points * DUPLICATE_SCALE).astype(jnp.int32)
+
+
+def _candidates(pts, expand, offs, E):
+    """The ``E * M`` candidate rows spawned by the ``expand`` points, in slot order, and which
+    of them pass the sign test (a coordinate below ``-NEGATIVE_TOL`` drops the row; smaller
+    negatives are clipped to 0)."""
+    C, M = pts.shape
+    src = jnp.nonzero(expand, size=E, fill_value=C)[0]
+    cand = (pts[jnp.minimum(src, C - 1)][:, None, :] + offs[None, :, :]).reshape(E * M, M)
+    ok = jnp.repeat(src < C, M) & jnp.all(cand >= -NEGATIVE_TOL, axis=1)
+    return jnp.maximum(cand, 0.0), ok
+
+
+def _new_rows(cand, ok, keys, val):
+    """PlatEMO's stable ``unique`` after rounding: a candidate is new unless it rounds to a
+    point of the set or to an earlier candidate that passed the sign test."""
+    kc = _rounded(cand)
+    earlier = jnp.arange(kc.shape[0])[:, None] > jnp.arange(kc.shape[0])[None, :]
+    dup = jnp.any(_same_rows(kc, keys) & val[None, :], axis=1)
+    dup = dup | jnp.any(_same_rows(kc, kc) & earlier & ok[None, :], axis=1)
+    return ok & ~dup, kc
+
+
+class _Grow(NamedTuple):
+    """The addition loop's carry; ``fresh`` marks the points added by the last round."""
+
+    pts: jax.Array
+    val: jax.Array
+    keys: jax.Array
+    rho: jax.Array
+    fresh: jax.Array
+    it: jax.Array
+
+
+def _grow_round(g: _Grow, Fn, mask, offs, E) -> _Grow:
+    """One addition round: the fresh points with ``rho >= 2`` spawn their candidates, the new
+    ones take free slots in candidate order (none left: dropped), members re-associate."""
+    C = g.pts.shape[0]
+    cand, ok = _candidates(g.pts, g.fresh & (g.rho >= 2), offs, E)
+    ok, kc = _new_rows(cand, ok, g.keys, g.val)
+    free = jnp.nonzero(~g.val, size=E * offs.shape[0], fill_value=C)[0]
+    slot = jnp.where(ok, free[jnp.clip(jnp.cumsum(ok) - 1, 0, free.shape[0] - 1)], C)
+    pts = g.pts.at[slot].set(cand, mode="drop")
+    val = g.val.at[slot].set(True, mode="drop")
+    keys = g.keys.at[slot].set(kc, mode="drop")
+    fresh = jnp.zeros((C,), bool).at[slot].set(True, mode="drop")
+    rho = niche_counts(associate(Fn, pts, val)[0], mask, C)
+    return _Grow(pts, val, keys, rho, fresh, g.it + 1)
+
+
 def adapt(
     refs: RefPoints,
     Fn_selected: jax.Array,
@@ -232,15 +287,23 @@ def adapt(
     3. Finally every added point (index ``>= n_original``) with ``rho == 0`` is removed. The
        original points are never removed.
 
+    The loop is cut short without changing its result. Points are only added while it runs,
+    so a member's association can only move to a new point and a point's ``rho`` can only
+    fall: a point with ``rho >= 2`` that was already there a round ago had ``rho >= 2`` then
+    and spawned the same candidates, which are now all in the set (or negative, or found the
+    buffer full). Only the points added by the last round can add anything, so a round
+    expands those alone, and the loop stops as soon as none of them has ``rho >= 2`` or the
+    buffer is full, instead of running a last round that adds nothing.
+
     ``gap`` is PlatEMO's ``interval``, the spacing ``1 / p`` of the original Das-Dennis set
     (:func:`das_dennis` returns it).
 
     Deviations forced by fixed shapes: new points go to free slots in candidate order; when the
     buffer is full, further additions are dropped (silently; size ``capacity`` generously,
-    e.g. ``2 * H + M``). A round that adds nothing ends the loop, as ``isequal(old_Z, Z)``
-    does. Coordinates in ``[-1e-6, 0)`` are float error and clipped to 0 rather than dropped.
-    PlatEMO associates on the raw objectives of the survivors (``Population.objs``); Jain & Deb
-    on the normalised ones: the caller chooses by what it passes as ``Fn_selected``.
+    e.g. ``2 * H + M``). Coordinates in ``[-1e-6, 0)`` are float error and clipped to 0 rather
+    than dropped. PlatEMO associates on the raw objectives of the survivors
+    (``Population.objs``); Jain & Deb on the normalised ones: the caller chooses by what it
+    passes as ``Fn_selected``.
 
     Args:
       refs: current buffer.
@@ -257,56 +320,18 @@ def adapt(
     points, valid = refs
     C, M = points.shape
     N = Fn_selected.shape[0]
-    if mask is None:
-        mask = jnp.ones((N,), bool)
+    mask = jnp.ones((N,), bool) if mask is None else mask
     rounds = C if max_rounds is None else int(max_rounds)
     offs = gap * jnp.eye(M, dtype=points.dtype) - gap / M  # row j = gap e_j - gap / M
-    # At most N // 2 points have rho >= 2 (the counts sum to at most N), so the candidates of a
-    # round fit E * M rows: compare those, not the whole buffer's C * M, and without a sort.
+    # At most N // 2 points have rho >= 2 (the counts sum to at most N), so a round's
+    # candidates fit E * M rows.
     E = max(N // 2, 1)
-    earlier = jnp.arange(E * M)[:, None] > jnp.arange(E * M)[None, :]
+    rho = niche_counts(associate(Fn_selected, points, valid)[0], mask, C)
+    g = _Grow(points, valid, _rounded(points), rho, valid, jnp.int32(0))
 
-    def same_rows(a, b):
-        """``(len(a), len(b))``: the rows agree in every (rounded integer) coordinate."""
-        eq = jnp.ones((a.shape[0], b.shape[0]), bool)
-        for j in range(M):
-            eq = eq & (a[:, j][:, None] == b[:, j][None, :])
-        return eq
+    def more(g):
+        return jnp.any(g.fresh & (g.rho >= 2)) & jnp.any(~g.val) & (g.it < rounds)
 
-    def counts(pts, val):
-        assoc, _ = associate(Fn_selected, pts, val)
-        return niche_counts(assoc, mask, C)
-
-    def cond(state):
-        pts, val, rho, changed, it = state
-        return jnp.any(val & (rho >= 2)) & changed & (it < rounds)
-
-    def body(state):
-        pts, val, rho, changed, it = state
-        # Points to expand, in slot order (the order candidates take free slots in).
-        src = jnp.nonzero(val & (rho >= 2), size=E, fill_value=C)[0]
-        cand = (pts[jnp.minimum(src, C - 1)][:, None, :] + offs[None, :, :]).reshape(E * M, M)
-        ok = jnp.repeat(src < C, M) & jnp.all(cand >= -NEGATIVE_TOL, axis=1)
-        cand = jnp.maximum(cand, 0.0)
-        # PlatEMO's stable unique after rounding: a candidate goes if it rounds to an existing
-        # point or to an earlier candidate that passed the sign test.
-        kc = jnp.round(cand * DUPLICATE_SCALE).astype(jnp.int32)
-        kp = jnp.round(pts * DUPLICATE_SCALE).astype(jnp.int32)
-        dup = jnp.any(same_rows(kc, kp) & val[None, :], axis=1)
-        dup = dup | jnp.any(same_rows(kc, kc) & earlier & ok[None, :], axis=1)
-        ok = ok & ~dup
-        # k-th surviving candidate goes to the k-th free slot; beyond the free slots: dropped.
-        free = jnp.nonzero(~val, size=E * M, fill_value=C)[0]
-        slot = jnp.where(ok, free[jnp.clip(jnp.cumsum(ok) - 1, 0, E * M - 1)], C)
-        pts = pts.at[slot].set(cand, mode="drop")
-        val = val.at[slot].set(True, mode="drop")
-        added = jnp.any(slot < C)
-        return pts, val, counts(pts, val), added, it + 1
-
-    rho0 = counts(points, valid)
-    pts, val, rho, _, _ = jax.lax.while_loop(
-        cond, body, (points, valid, rho0, jnp.bool_(True), jnp.int32(0))
-    )
-    added_idx = jnp.arange(C) >= n_original
-    val = val & ~(added_idx & (rho == 0))
-    return RefPoints(pts, val)
+    g = jax.lax.while_loop(more, lambda g: _grow_round(g, Fn_selected, mask, offs, E), g)
+    val = g.val & ~((jnp.arange(C) >= n_original) & (g.rho == 0))
+    return RefPoints(g.pts, val)

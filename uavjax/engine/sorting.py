@@ -62,8 +62,13 @@ def constrained_objectives(
 
 def dominance_matrix(F: jax.Array) -> jax.Array:
     """``D[i, j]`` = member ``i`` dominates member ``j`` (``(N, N)`` bool)."""
-    le = jnp.all(F[:, None, :] <= F[None, :, :], axis=-1)
-    lt = jnp.any(F[:, None, :] < F[None, :, :], axis=-1)
+    # One (N, N) plane per objective, combined elementwise: reducing an (N, N, M) tensor over
+    # its short minor axis costs several times more on XLA's CPU backend.
+    le = F[:, 0][:, None] <= F[:, 0][None, :]
+    lt = F[:, 0][:, None] < F[:, 0][None, :]
+    for m in range(1, F.shape[1]):
+        le = le & (F[:, m][:, None] <= F[:, m][None, :])
+        lt = lt | (F[:, m][:, None] < F[:, m][None, :])
     return le & lt
 
 
@@ -116,8 +121,10 @@ def nd_rank(
     rank, k_end, n_peeled, done = _peel(F, peel, target, N)
     if cv is None:
         return rank
-    order = jnp.argsort(jnp.where(by_cv, cv, jnp.inf))
-    s_cv = jnp.where(by_cv, cv, jnp.inf)[order]
+    # The ascending stable order of CV: top_k of -CV breaks ties by the lower index, as a
+    # stable argsort does, and runs without the comparator calls of a multi-operand sort.
+    neg_s_cv, order = jax.lax.top_k(-jnp.where(by_cv, cv, jnp.inf), N)
+    s_cv = -neg_s_cv
     new_group = jnp.concatenate([jnp.array([True]), s_cv[1:] != s_cv[:-1]])
     group = jnp.cumsum(new_group.astype(jnp.int32)) - 1  # dense rank of CV
     first = jax.lax.cummax(jnp.where(new_group, jnp.arange(N), 0))  # members before the group

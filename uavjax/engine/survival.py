@@ -53,15 +53,16 @@ def nsga2_select(key: jax.Array, F: jax.Array, cv: jax.Array, infeasible: jax.Ar
     return jnp.sort(order[:n]).astype(jnp.int32)
 
 
-def _before(key_a, key_b, n):
-    """``(n, n)`` bool: row ``a`` comes before column ``b`` in the lexicographic order of the
-    key tuples ``key_a`` (per row), ``key_b`` (per column), the member index breaking ties.
-    Keys are ``(n,)`` arrays; an ``n x n`` comparison instead of a multi-operand sort, which
-    XLA's CPU backend runs through a compiled comparator call per comparison."""
+def _preceded_by(keys, n):
+    """``(n, n)`` bool: column ``j`` comes before row ``i`` in the lexicographic order of the
+    key tuples (``(n,)`` arrays, most significant first), the member index breaking ties.
+    An ``n x n`` comparison instead of a multi-operand sort, which XLA's CPU backend runs
+    through a compiled comparator call per comparison; each row is then reduced along the
+    minor axis, the cheap direction there."""
     idx = jnp.arange(n)
-    less = idx[:, None] < idx[None, :]
-    for ka, kb in zip(reversed(key_a), reversed(key_b), strict=True):
-        less = (ka[:, None] < kb[None, :]) | ((ka[:, None] == kb[None, :]) & less)
+    less = idx[None, :] < idx[:, None]
+    for k in reversed(keys):
+        less = (k[None, :] < k[:, None]) | ((k[None, :] == k[:, None]) & less)
     return less
 
 
@@ -91,14 +92,13 @@ def niche_levels(key: jax.Array, cand: jax.Array, assoc: jax.Array, dist: jax.Ar
     v = jax.random.bits(k_order, (n2,), jnp.uint32)
     u = jax.random.bits(k_level, (n2,), jnp.uint32)
     same = (assoc[:, None] == assoc[None, :]) & cand[:, None] & cand[None, :]
-    zero = rho0[assoc] == 0
+    rho = rho0[assoc]
     # The closest candidate of a reference with rho0 = 0 (first index on equal distance).
-    closer = _before((dist,), (dist,), n2)
-    first = zero & cand & ~jnp.any(same & closer, axis=0)
+    first = (rho == 0) & cand & ~jnp.any(same & _preceded_by((dist,), n2), axis=1)
     prio = jnp.where(first, 0, 1)
-    o = jnp.sum(same & _before((prio, v), (prio, v), n2), axis=0)
-    level = jnp.where(cand, rho0[assoc] + o, n2 + rho0.shape[0])
-    rank = jnp.sum(cand[:, None] & _before((level, u), (level, u), n2), axis=0)
+    o = jnp.sum(same & _preceded_by((prio, v), n2), axis=1, dtype=jnp.int32)
+    level = jnp.where(cand, rho + o, n2 + rho0.shape[0])
+    rank = jnp.sum(cand[None, :] & _preceded_by((level, u), n2), axis=1, dtype=jnp.int32)
     return cand & (rank < K)
 
 
@@ -110,9 +110,7 @@ def nsga3_select(
     n: int,
     refs: RefPoints,
     ideal: jax.Array | None = None,
-    *,
-    return_info: bool = False,
-):
+) -> jax.Array:
     """NSGA-III survival (Deb & Jain, IEEE TEVC 18(4), 2014, Algorithms 1-4), constraint-aware
     as in PlatEMO (sort on :func:`constrained_objectives`, niche on the raw objectives).
 
@@ -141,11 +139,9 @@ def nsga3_select(
       refs: reference points (only valid ones are used).
       ideal: optional ``(M,)`` ideal point (PlatEMO passes the min of the feasible objectives
         seen so far).
-      return_info: also return a dict with ``Fn``, ``assoc``, ``dist`` and the final ``rho``
-        of the survivors (A-NSGA-III reuses them).
 
     Returns:
-      int32 ``(n,)`` indices, ascending (and the info dict if asked).
+      int32 ``(n,)`` indices, ascending.
     """
     F = jnp.asarray(F)
     C = refs.points.shape[0]
@@ -160,8 +156,4 @@ def nsga3_select(
     rho0 = niche_counts(assoc, nxt, C)
     K = n - jnp.sum(nxt, dtype=jnp.int32)
     selected = nxt | niche_levels(key, cand, assoc, dist, rho0, K)
-    idx = jnp.nonzero(selected, size=n, fill_value=0)[0].astype(jnp.int32)
-    if return_info:
-        rho = niche_counts(assoc, selected, C)
-        return idx, {"Fn": Fn, "assoc": assoc, "dist": dist, "rho": rho}
-    return idx
+    return jnp.nonzero(selected, size=n, fill_value=0)[0].astype(jnp.int32)
