@@ -225,14 +225,14 @@ def _candidates(pts, expand, offs, E):
     return jnp.maximum(cand, 0.0), ok
 
 
-def _new_rows(cand, ok, keys, val):
+def _new_rows(cand, ok, pts, val):
     """PlatEMO's stable ``unique`` after rounding: a candidate is new unless it rounds to a
     point of the set or to an earlier candidate that passed the sign test."""
-    kc = _rounded(cand)
+    kc, keys = _rounded(cand), _rounded(pts)
     earlier = jnp.arange(kc.shape[0])[:, None] > jnp.arange(kc.shape[0])[None, :]
     dup = jnp.any(_same_rows(kc, keys) & val[None, :], axis=1)
     dup = dup | jnp.any(_same_rows(kc, kc) & earlier & ok[None, :], axis=1)
-    return ok & ~dup, kc
+    return ok & ~dup
 
 
 class _Grow(NamedTuple):
@@ -240,7 +240,6 @@ class _Grow(NamedTuple):
 
     pts: jax.Array
     val: jax.Array
-    keys: jax.Array
     rho: jax.Array
     fresh: jax.Array
     it: jax.Array
@@ -251,15 +250,14 @@ def _grow_round(g: _Grow, Fn, mask, offs, E) -> _Grow:
     ones take free slots in candidate order (none left: dropped), members re-associate."""
     C = g.pts.shape[0]
     cand, ok = _candidates(g.pts, g.fresh & (g.rho >= 2), offs, E)
-    ok, kc = _new_rows(cand, ok, g.keys, g.val)
+    ok = _new_rows(cand, ok, g.pts, g.val)
     free = jnp.nonzero(~g.val, size=E * offs.shape[0], fill_value=C)[0]
     slot = jnp.where(ok, free[jnp.clip(jnp.cumsum(ok) - 1, 0, free.shape[0] - 1)], C)
     pts = g.pts.at[slot].set(cand, mode="drop")
     val = g.val.at[slot].set(True, mode="drop")
-    keys = g.keys.at[slot].set(kc, mode="drop")
     fresh = jnp.zeros((C,), bool).at[slot].set(True, mode="drop")
     rho = niche_counts(associate(Fn, pts, val)[0], mask, C)
-    return _Grow(pts, val, keys, rho, fresh, g.it + 1)
+    return _Grow(pts, val, rho, fresh, g.it + 1)
 
 
 def adapt(
@@ -327,7 +325,7 @@ def adapt(
     # candidates fit E * M rows.
     E = max(N // 2, 1)
     rho = niche_counts(associate(Fn_selected, points, valid)[0], mask, C)
-    g = _Grow(points, valid, _rounded(points), rho, valid, jnp.int32(0))
+    g = _Grow(points, valid, rho, valid, jnp.int32(0))
 
     def more(g):
         return jnp.any(g.fresh & (g.rho >= 2)) & jnp.any(~g.val) & (g.it < rounds)
