@@ -71,6 +71,25 @@ def test_ranks_random_continuous_and_n_stop():
     np.testing.assert_array_equal(ranked, want <= last)
 
 
+def test_n_stop_with_constraints_stops_at_front_boundaries():
+    # PlatEMO's nSort: fronts are ranked while fewer than n_stop members are ranked before
+    # them. With n_stop exactly at a boundary (the members of the fronts before it), that
+    # front must stay unranked, among the peeled fronts and among the CV groups alike; one
+    # member more and it is ranked.
+    rng = np.random.default_rng(12)
+    F = rng.integers(0, 4, (NPAD, 2)).astype(np.float32)
+    cv = np.where(rng.random(NPAD) < 0.5, rng.integers(1, 5, NPAD), 0).astype(np.float32)
+    want = ref.brute_ranks(ref.constrained(F, cv))
+    before = np.array([np.sum(want < r) for r in range(want.max() + 1)])
+    n_feasible_fronts = len(np.unique(want[cv <= 0]))
+    assert n_feasible_fronts >= 2 and want.max() + 1 - n_feasible_fronts >= 2
+    for r in (1, n_feasible_fronts, n_feasible_fronts + 1):
+        for n_stop in (before[r], before[r] + 1):
+            got = np.asarray(nd_rank(F, cv, n_stop=int(n_stop)))
+            last = np.sort(want)[n_stop - 1]
+            np.testing.assert_array_equal(got, np.where(want <= last, want, NPAD), err_msg=n_stop)
+
+
 def test_constraint_treatment_hand_case():
     F = np.array([[5.0, 5.0], [1.0, 1.0], [0.0, 9.0], [0.0, 0.0], [0.1, 0.1]], np.float32)
     cv = np.array([0.0, 0.0, 0.0, 2.0, 2.0], np.float32)
