@@ -235,29 +235,35 @@ def _new_rows(cand, ok, pts, val):
     return ok & ~dup
 
 
+def _proposal(pts, val, rho, expand, offs, E):
+    """The candidates the ``expand`` points with ``rho >= 2`` spawn and which of them are new
+    (``(E * M, M)`` rows and ``(E * M,)`` bool)."""
+    cand, ok = _candidates(pts, expand & (rho >= 2), offs, E)
+    return cand, _new_rows(cand, ok, pts, val)
+
+
 class _Grow(NamedTuple):
-    """The addition loop's carry; ``fresh`` marks the points added by the last round."""
+    """The addition loop's carry: the set, its niche counts and the next round's proposal."""
 
     pts: jax.Array
     val: jax.Array
     rho: jax.Array
-    fresh: jax.Array
+    cand: jax.Array
+    new: jax.Array
     it: jax.Array
 
 
 def _grow_round(g: _Grow, Fn, mask, offs, E) -> _Grow:
-    """One addition round: the fresh points with ``rho >= 2`` spawn their candidates, the new
-    ones take free slots in candidate order (none left: dropped), members re-associate."""
+    """One addition round: the proposed new points take free slots in candidate order (none
+    left: dropped), members re-associate, and the points just added propose the next round."""
     C = g.pts.shape[0]
-    cand, ok = _candidates(g.pts, g.fresh & (g.rho >= 2), offs, E)
-    ok = _new_rows(cand, ok, g.pts, g.val)
-    free = jnp.nonzero(~g.val, size=E * offs.shape[0], fill_value=C)[0]
-    slot = jnp.where(ok, free[jnp.clip(jnp.cumsum(ok) - 1, 0, free.shape[0] - 1)], C)
-    pts = g.pts.at[slot].set(cand, mode="drop")
+    free = jnp.nonzero(~g.val, size=g.new.shape[0], fill_value=C)[0]
+    slot = jnp.where(g.new, free[jnp.clip(jnp.cumsum(g.new) - 1, 0, free.shape[0] - 1)], C)
+    pts = g.pts.at[slot].set(g.cand, mode="drop")
     val = g.val.at[slot].set(True, mode="drop")
     fresh = jnp.zeros((C,), bool).at[slot].set(True, mode="drop")
     rho = niche_counts(associate(Fn, pts, val)[0], mask, C)
-    return _Grow(pts, val, rho, fresh, g.it + 1)
+    return _Grow(pts, val, rho, *_proposal(pts, val, rho, fresh, offs, E), g.it + 1)
 
 
 def adapt(
@@ -290,8 +296,9 @@ def adapt(
     fall: a point with ``rho >= 2`` that was already there a round ago had ``rho >= 2`` then
     and spawned the same candidates, which are now all in the set (or negative, or found the
     buffer full). Only the points added by the last round can add anything, so a round
-    expands those alone, and the loop stops as soon as none of them has ``rho >= 2`` or the
-    buffer is full, instead of running a last round that adds nothing.
+    expands those alone; and each round computes the next one's new candidates, so the loop
+    stops as soon as there are none (or the buffer is full) instead of running, and
+    re-associating the members in, a last round that adds nothing.
 
     ``gap`` is PlatEMO's ``interval``, the spacing ``1 / p`` of the original Das-Dennis set
     (:func:`das_dennis` returns it).
@@ -325,10 +332,10 @@ def adapt(
     # candidates fit E * M rows.
     E = max(N // 2, 1)
     rho = niche_counts(associate(Fn_selected, points, valid)[0], mask, C)
-    g = _Grow(points, valid, rho, valid, jnp.int32(0))
+    g = _Grow(points, valid, rho, *_proposal(points, valid, rho, valid, offs, E), jnp.int32(0))
 
     def more(g):
-        return jnp.any(g.fresh & (g.rho >= 2)) & jnp.any(~g.val) & (g.it < rounds)
+        return jnp.any(g.new) & jnp.any(~g.val) & (g.it < rounds)
 
     g = jax.lax.while_loop(more, lambda g: _grow_round(g, Fn_selected, mask, offs, E), g)
     val = g.val & ~((jnp.arange(C) >= n_original) & (g.rho == 0))
