@@ -54,11 +54,54 @@ ABLATIONS = ("ansga3-pps-de", "ansga3-pps-knee")
 BASE = "ansga3-pps"
 READINGS = ("intended", "literal-g3")
 SCENARIOS = ("scenario1", "scenario2", "scenario3")
-NAMES = {
+#: The preference-point family: the algorithms whose offspring carry the two departures.
+PM_FAMILY = ("ansga3-pps", "ansga3-pm", "nsga2-pm", "ms-pm")
+#: Other readings of Table 7's ablations and the paper's row each stands for (the same
+#: mapping as ``uavjax.algorithms.uav.ABLATION_READINGS``, kept here free of jax).
+ABLATION_READINGS = {"ansga3-pps-de-pm": "ansga3-pps-de", "ansga3-pps-knee-pm": "ansga3-pps-knee",
+                     "ansga3-pps-de-vec": "ansga3-pps-de", "ansga3-pps-knee-vec": "ansga3-pps-knee"}
+#: Reproduce-only configurations, named ``ALGORITHM+VARIANT``: the registered algorithm with
+#: these options. ``printed`` is Formula 16's altitude and Table 3's P_l together; ``point``
+#: and ``rate`` are one of the two at a time; ``rate1`` sets the DE ablations' rate to 1
+#: (Formula 22 replacing the whole child, or, for the ``-pm`` reading, 20 draws).
+VARIANTS = {"printed": {"altitude": "point", "local_rate": 0.5}, "point": {"altitude": "point"},
+            "rate": {"local_rate": 0.5}, "rate1": {"local_rate": 1.0}}
+VARIANT_LABELS = {"printed": "as printed", "point": "point altitude only",
+                  "rate": "P_l 0.5 only", "rate1": "rate 1.0"}
+PM_VARIANTS = ("+printed", "+point", "+rate")
+
+
+class _Names(dict):
+    """Display names; ``ALGORITHM+VARIANT`` is the algorithm's name with the variant's label."""
+
+    def __missing__(self, a: str) -> str:
+        base, _, v = a.partition("+")
+        name = {"ansga3-pps-de-pm": "ANSGA-III-PPS-DE (x, y of drawn waypoints)",
+                "ansga3-pps-knee-pm": "ANSGA-III-PPS-KNEE (x, y of drawn waypoints)",
+                "ansga3-pps-de-vec": "ANSGA-III-PPS-DE (vector, then Formula 16 z)",
+                "ansga3-pps-knee-vec": "ANSGA-III-PPS-KNEE (vector, then Formula 16 z)"}.get(base)
+        if not v and name:
+            return name
+        return f"{self[base]} [{VARIANT_LABELS[v]}]"
+
+
+NAMES = _Names({
     "ansga3-pps": "ANSGA-III-PPS", "pps": "PPS", "ansga3-pm": "ANSGA-III-PM",
     "nsga2-pm": "NSGA-II-PM", "ms-pm": "MS-PM", "ansga3-pps-de": "ANSGA-III-PPS-DE",
     "ansga3-pps-knee": "ANSGA-III-PPS-KNEE",
-}
+})
+
+
+def split_algorithm(a: str) -> tuple[str, dict[str, Any]]:
+    """``"nsga2-pm+printed"`` -> ``("nsga2-pm", {"altitude": "point", "local_rate": 0.5})``."""
+    base, _, v = a.partition("+")
+    return base, dict(VARIANTS[v]) if v else {}
+
+
+def paper_row(a: str) -> str:
+    """The algorithm of the paper's table a configuration stands beside."""
+    base = a.partition("+")[0]
+    return ABLATION_READINGS.get(base, base)
 ALPHA = 0.05
 
 
@@ -77,9 +120,24 @@ def tables_spec() -> dict[str, dict[str, Any]]:
         "rows": [(s, a, "paper") for s in ("scenario2", "scenario3") for a in (BASE, *ABLATIONS)],
     }
     spec["safe"] = {
-        "title": "Safe constraint model (exact no-fly check, dense terrain samples, L_max)",
+        "title": "Certified (safe) constraint model (exact no-fly check, dense terrain samples, "
+                 "L_max)",
         "readings": ("intended",),
-        "rows": [(s, a, "safe") for s in SCENARIOS for a in (BASE, "ansga3-pm")],
+        "rows": [(s, a, "safe") for s in SCENARIOS for a in PAPER_ALGORITHMS],
+    }
+    spec["printed"] = {
+        "title": "The preference-point family as printed (Formula 16's point altitude, Table 3's "
+                 "P_l = 0.5), each departure alone, and ours",
+        "readings": READINGS,
+        "rows": [(s, a + v, "paper") for s in SCENARIOS for a in PM_FAMILY
+                 for v in ("", *PM_VARIANTS)],
+    }
+    spec["table7-readings"] = {
+        "title": "Table 7 under other readings of the ablations",
+        "readings": READINGS,
+        "rows": [(s, a, "paper") for s in ("scenario2", "scenario3")
+                 for a in (BASE, *ABLATIONS, *ABLATION_READINGS,
+                           *(b + "+rate1" for b in (*ABLATIONS, *ABLATION_READINGS)))],
     }
     return spec
 
@@ -150,8 +208,9 @@ def run_config(cfg: dict[str, str], runs: int, generations: int, pop_size: int, 
     problem = UAVProblem(scen)
     label = f"{cfg['reading']}/{cfg['scenario']}/{cfg['algorithm']}/{cfg['model']}"
     progress = Progress(label) if bar else None
-    res = optimize(problem, cfg["algorithm"], pop_size=pop_size, generations=generations,
-                   runs=runs, seed=seed, progress=progress, init="paper")
+    algorithm, options = split_algorithm(cfg["algorithm"])
+    res = optimize(problem, algorithm, pop_size=pop_size, generations=generations,
+                   runs=runs, seed=seed, progress=progress, init="paper", **options)
     t_an = time.perf_counter()
     info = analyse(res, problem)
     analyse_s = time.perf_counter() - t_an
@@ -226,13 +285,28 @@ FIG9_KEY = config_key("intended", "scenario2", BASE, "paper")
 
 
 def _cost(cfg: dict[str, str]) -> float:
-    return COST_PER_GENERATION.get(cfg["algorithm"], 0.2) * (
+    return COST_PER_GENERATION.get(cfg["algorithm"].partition("+")[0], 0.2) * (
         SAFE_COST_FACTOR if cfg["model"] == "safe" else 1.0)
 
 
 def _figure9_job(summary: dict[str, Any], out: str) -> dict[str, Any]:
     d = _npz(out, summary["key"])
     return figure9_snapshots(summary, None if d is None else d.get("history_hv"))
+
+
+def _longest_first(todo: list[dict[str, str]], want_fig9: bool) -> None:
+    """Sort ``todo`` in place: Figure 9's configuration first, then one configuration of every
+    compiled program (the scenario is data, so a program serves the three scenarios), so that
+    no two workers compile the same one at once and the later configurations load it from the
+    cache; within that by cost, longest first."""
+    todo.sort(key=lambda c: -_cost(c))
+    firsts, seen = [], set()
+    for c in todo:
+        if (c["reading"], c["algorithm"], c["model"]) not in seen:
+            seen.add((c["reading"], c["algorithm"], c["model"]))
+            firsts.append(c["key"])
+    todo.sort(key=lambda c: (c["key"] != FIG9_KEY or not want_fig9, c["key"] not in firsts,
+                             -_cost(c)))
 
 
 def run_all(cfgs: list[dict[str, str]], args: argparse.Namespace,
@@ -266,20 +340,12 @@ def run_all(cfgs: list[dict[str, str]], args: argparse.Namespace,
     import concurrent.futures as cf
     import multiprocessing as mp
 
-    # Figure 9's configuration first, then by cost. At most `jobs` tasks are in flight, so that
-    # Figure 9's replay, queued as soon as its configuration is done, runs next rather than
-    # after everything submitted before it.
-    # Within that: one configuration of every compiled program first (the scenario is data,
-    # so a program serves the three scenarios), so that no two workers compile the same one
-    # at once and the later configurations load it from the cache.
-    todo.sort(key=lambda c: -_cost(c))
-    firsts, seen = [], set()
-    for c in todo:
-        if (c["reading"], c["algorithm"], c["model"]) not in seen:
-            seen.add((c["reading"], c["algorithm"], c["model"]))
-            firsts.append(c["key"])
-    todo.sort(key=lambda c: (c["key"] != FIG9_KEY or not want_fig9, c["key"] not in firsts,
-                             -_cost(c)))
+    # At most `jobs` tasks are in flight, so that Figure 9's replay, queued as soon as its
+    # configuration is done, runs next rather than after everything submitted before it.
+    if args.keep_order:
+        todo.sort(key=lambda c: c["key"] != FIG9_KEY or not want_fig9)
+    else:
+        _longest_first(todo, want_fig9)
     queue: list[tuple[Any, ...]] = [(run_config, cfg, *params) for cfg in todo]
     if want_fig9 and FIG9_KEY in done:
         queue.insert(0, (_figure9_job, done[FIG9_KEY], args.out))
@@ -346,8 +412,8 @@ def build_rows(summaries: dict[str, dict[str, Any]], only: list[str] | None,
         if a != BASE and base is not None:
             p, mark = ranksum(base["hv"], summ["hv"])
         st = summ["hv_stats"]
-        pub = paper.HV.get((s, a)) if m == "paper" else None
-        ran_in_paper = m == "paper" and (s, a) in paper.HV
+        pub = paper.HV.get((s, paper_row(a))) if m == "paper" else None
+        ran_in_paper = m == "paper" and (s, paper_row(a)) in paper.HV
         rows.append({
             "reading": reading, "table": tname, "scenario": s, "algorithm": a,
             "constraint_model": m, "runs": summ["runs"],
@@ -355,7 +421,7 @@ def build_rows(summaries: dict[str, dict[str, Any]], only: list[str] | None,
             "feasible_runs": summ["feasible_runs"],
             "hv_best": st["best"], "hv_mean": st["mean"], "hv_worst": st["worst"],
             "hv_std": st["std"], "hv_max_any_run": summ["max_hv"],
-            "paper_feasible": paper.paper_feasible(s, a) if m == "paper" else "",
+            "paper_feasible": paper.paper_feasible(s, paper_row(a)) if m == "paper" else "",
             "paper_best": pub[0] if pub else None, "paper_mean": pub[1] if pub else None,
             "paper_worst": pub[2] if pub else None, "paper_std": pub[3] if pub else None,
             "paper_na": bool(ran_in_paper and pub is None),
@@ -770,9 +836,12 @@ def make_report(rows: list[dict[str, Any]], summaries: dict[str, dict[str, Any]]
     w(f"{'versions':20s} {json.dumps(prov['versions'])}\n")
     w(f"{'machine':20s} {json.dumps(prov['machine'])}\n```\n\n")
     if prov["runs"] != paper.RUNS or prov["generations"] != 500 or prov["pop_size"] != 100:
+        small = prov["runs"] * prov["generations"] <= FAST_COMPILE_MAX
         w(f"**Not the paper's budget** ({prov['runs']} runs x {prov['generations']} generations, "
-          f"population {prov['pop_size']}; the paper: 30 x 500, 100): a smoke run, its numbers "
-          "say nothing about the paper.\n\n")
+          f"population {prov['pop_size']}; the paper: 30 x 500, 100): "
+          + ("a smoke run, its numbers say nothing about the paper.\n\n" if small else
+             f"a REDUCED run. Feasible counts are out of {prov['runs']}, not 30; a count of 0 "
+             f"here bounds the share of feasible runs only loosely (0 of {prov['runs']}).\n\n"))
 
     main = {rd: {(r["scenario"], r["algorithm"]): r for r in rows
                  if r["reading"] == rd and r["table"] in ("table4", "table5", "table6", "table7")}
@@ -1011,6 +1080,10 @@ def make_report(rows: list[dict[str, Any]], summaries: dict[str, dict[str, Any]]
              "figure shows a run of the same algorithm and settings, not exactly the sweep's")
           + ".\n\n")
 
+    report_printed(rows, w)
+    report_ablation_readings(rows, w)
+    report_clearance(rows, w)
+
     w("## Disagreements with the paper, and their most likely reasons\n\n")
     if disagreements:
         for d in disagreements:
@@ -1045,6 +1118,192 @@ def make_report(rows: list[dict[str, Any]], summaries: dict[str, dict[str, Any]]
     return out.getvalue()
 
 
+# --------------------------------------------------------------------------- report: second pass
+
+def _by_table(rows: list[dict[str, Any]], table: str) -> dict[tuple[str, str, str], dict]:
+    return {(r["reading"], r["scenario"], r["algorithm"]): r for r in rows if r["table"] == table}
+
+
+def _fc(r: dict[str, Any] | None) -> str:
+    """A compact cell: feasible runs, mean HV, certified knees."""
+    if r is None:
+        return ""
+    return f"{r['feasible_runs']}/{r['runs']}, {_f(r['hv_mean'])}, cert. {r['knees_certified']}"
+
+
+#: The paper's feasibility pattern within the preference-point family: never feasible.
+PAPER_NEVER = {(sc, a) for sc in ("scenario2", "scenario3") for a in ("nsga2-pm", "ms-pm")}
+
+
+def _pattern(t: dict, rd: str, v: str) -> tuple[int, int, int, int] | None:
+    """Under variant ``v``: (paper-N/A rows with 0 feasible runs, such rows run, paper-feasible
+    rows with >= 1 feasible run, such rows run), over the preference-point family."""
+    zero = never = ok = ever = 0
+    for sc in SCENARIOS:
+        for a in PM_FAMILY:
+            r = t.get((rd, sc, a + v))
+            if r is None:
+                continue
+            if (sc, a) in PAPER_NEVER:
+                never += 1
+                zero += r["feasible_runs"] == 0
+            else:
+                ever += 1
+                ok += r["feasible_runs"] >= 1
+    return (zero, never, ok, ever) if never + ever else None
+
+
+def report_printed(rows: list[dict[str, Any]], w) -> None:
+    """The preference-point family as printed, each departure alone, and ours."""
+    t = _by_table(rows, "printed")
+    if not t:
+        return
+    w("## The configuration as printed, beside ours\n\n")
+    w("Each cell: runs with a feasible final member, mean HV of those runs, knee paths "
+      "certified. *As printed*: Formula 16's altitude `map + h_min` and Table 3's P_l = 0.5 "
+      "(10 draws per child); *ours*: the `segment` altitude and 20 draws.\n\n")
+    w("| reading | scenario | algorithm | paper | ours | as printed | point altitude only | "
+      "P_l 0.5 only |\n|---|---|---|---|---|---|---|---|\n")
+    for rd in READINGS:
+        for sc in SCENARIOS:
+            for a in PM_FAMILY:
+                cells = [t.get((rd, sc, a + v)) for v in ("", *PM_VARIANTS)]
+                if all(c is None for c in cells):
+                    continue
+                pub = paper.HV.get((sc, a))
+                w(f"| {rd} | {sc} | {NAMES[a]} | "
+                  f"{'0 (N/A)' if pub is None else f'>=1, {pub[1]:.4f}'} | "
+                  + " | ".join(_fc(c) for c in cells) + " |\n")
+    w("\n**Feasibility pattern** (the paper: NSGA-II-PM and MS-PM never feasible on scenarios "
+      "2 and 3, ANSGA-III-PPS and ANSGA-III-PM always at least once):\n\n")
+    for rd in READINGS:
+        for v in ("", *PM_VARIANTS):
+            pat = _pattern(t, rd, v)
+            if pat is None:
+                continue
+            zero, never, ok, ever = pat
+            label = "ours" if not v else VARIANT_LABELS[v[1:]]
+            holds = zero == never and ok == ever
+            w(f"- {rd}, {label}: {zero} of {never} NSGA-II-PM / MS-PM rows on scenarios 2-3 "
+              f"never feasible, {ok} of {ever} other rows feasible at least once: the pattern "
+              f"{'holds' if holds else 'does not hold'} in the rows run.\n")
+    w("\n**Ranking within the family** (mean HV, rows with a feasible run first):\n\n")
+    for rd in READINGS:
+        for sc in SCENARIOS:
+            for v in ("", *PM_VARIANTS):
+                rr = {a + v: t[(rd, sc, a + v)] for a in PM_FAMILY if (rd, sc, a + v) in t}
+                if len(rr) < 2:
+                    continue
+                order = _rank(list(rr.values()))
+                pr = {b: {"algorithm": b, "hv_mean": (paper.HV[(sc, b)] or (None, None))[1]}
+                      for b in (a.partition("+")[0] for a in rr)}
+                porder = _rank(list(pr.values()))
+                same = [a.partition("+")[0] for a in order] == porder
+                w(f"- {rd}, {sc}, {'ours' if not v else VARIANT_LABELS[v[1:]]}: "
+                  f"{_rank_text(order, rr, 'hv_mean')} (paper: {_rank_text(porder, pr, 'hv_mean')})"
+                  f": {'same order' if same else 'order differs'}\n")
+    w("\n")
+
+
+def report_ablation_readings(rows: list[dict[str, Any]], w) -> None:
+    """Table 7 under each reading of the ablations, and which reading comes closest."""
+    t = _by_table(rows, "table7-readings")
+    if not t:
+        return
+    w("## Readings of the ablations (Table 7)\n\n")
+    w("`child`: DE with binomial crossover on all coordinates of the crossover child (our "
+      "first reading); `x, y of drawn waypoints`: the mutant's (x, y) at the waypoints the "
+      "preference-point mutation would draw, Formula 16's altitude; `vector, then Formula 16 "
+      "z`: DE on all coordinates, then `map + h_min` at every waypoint it changed; `rate "
+      "1.0`: binomial rate 1 (Formula 22 replaces the whole child) or 20 draws instead of "
+      "Table 3's 0.5.\n\n")
+    w("| reading of g3 | scenario | configuration | paper row | feasible | mean HV (paper) "
+      "| best HV (paper) | abs. mean difference |\n|---|---|---|---|---|---|---|---|\n")
+    for (rd, sc, a), r in t.items():
+        pub = paper.HV.get((sc, paper_row(a)))
+        diff = "" if r["hv_mean"] is None or pub is None else f"{abs(r['hv_mean'] - pub[1]):.4f}"
+        w(f"| {rd} | {sc} | {NAMES[a]} | {NAMES[paper_row(a)]} | {r['feasible_runs']}/{r['runs']} "
+          f"| {_f(r['hv_mean'])} ({_pf(r, 'paper_mean')}) | {_f(r['hv_best'])} "
+          f"({_pf(r, 'paper_best')}) | {diff} |\n")
+    w("\n")
+    for rd in READINGS:
+        for sc in ("scenario2", "scenario3"):
+            base = t.get((rd, sc, BASE))
+            for target in ABLATIONS:
+                cand = [r for (r_, s_, a), r in t.items()
+                        if r_ == rd and s_ == sc and paper_row(a) == target]
+                if not cand:
+                    continue
+                pub = paper.HV[(sc, target)]
+                ok = [r for r in cand if r["hv_mean"] is not None]
+                if ok:
+                    best = min(ok, key=lambda r: (abs(r["hv_mean"] - pub[1]), -r["feasible_runs"]))
+                    w(f"- {rd}, {sc}, {NAMES[target]} (paper mean {pub[1]:.4f}): closest "
+                      f"reading {NAMES[best['algorithm']]}, {best['feasible_runs']}/"
+                      f"{best['runs']} feasible, mean {_f(best['hv_mean'])} (of {len(cand)} "
+                      "readings run).\n")
+                else:
+                    w(f"- {rd}, {sc}, {NAMES[target]}: none of the {len(cand)} readings run "
+                      "ends feasible.\n")
+            if base is not None:
+                others = [r for (r_, s_, a), r in t.items() if r_ == rd and s_ == sc and a != BASE]
+                beaten = [r for r in others if (r["hv_mean"] or 0.0) < (base["hv_mean"] or 0.0)
+                          and r["feasible_runs"] <= base["feasible_runs"]]
+                w(f"- {rd}, {sc}, ablation effect (the paper: the preference-point mutation "
+                  f"has the highest HV and the most successful runs): ANSGA-III-PPS "
+                  f"{base['feasible_runs']}/{base['runs']}, mean {_f(base['hv_mean'])}, at least "
+                  f"as good in both on {len(beaten)} of {len(others)} ablation readings.\n")
+    w("\n")
+
+
+def report_clearance(rows: list[dict[str, Any]], w) -> None:
+    """Is the paper's 0.70-0.73 reachable only when the clearance is not enforced?"""
+    bound = paper.HV_BOUND_INTENDED
+    lit = [r for r in rows if r["reading"] == "literal-g3" and r["table"] == "printed"
+           and r["algorithm"].endswith(("+point", "+printed"))]
+    if lit:
+        w("## Literal g3 with Formula 16's point altitude\n\n")
+        w("| scenario | configuration | feasible | mean HV (paper) | max HV of any run | "
+          f"above {bound:.4f} | knees certified |\n|---|---|---|---|---|---|---|\n")
+        for r in lit:
+            w(f"| {r['scenario']} | {NAMES[r['algorithm']]} | {r['feasible_runs']}/{r['runs']} | "
+              f"{_f(r['hv_mean'])} ({_pf(r, 'paper_mean')}) | {r['hv_max_any_run']:.4f} | "
+              f"{'yes' if r['hv_max_any_run'] > bound else 'no'} | "
+              f"{r['knees_certified']}/{r['runs']} |\n")
+        w("\n")
+    # one row per configuration (a configuration can stand in several tables)
+    uniq = list({(r["reading"], r["scenario"], r["algorithm"], r["constraint_model"]): r
+                 for r in rows}.values())
+    groups = {
+        "intended g3, paper model (clearance enforced at the samples)":
+            [r for r in uniq if r["reading"] == "intended" and r["constraint_model"] == "paper"],
+        "certified (safe) model (clearance enforced everywhere)":
+            [r for r in uniq if r["constraint_model"] == "safe"],
+        "literal g3 (clearance not enforced)": [r for r in uniq if r["reading"] == "literal-g3"],
+    }
+    groups = {k: v for k, v in groups.items() if v}
+    if not groups:
+        return
+    w("## Is 0.70-0.73 reachable only without enforced clearance?\n\n")
+    top = {}
+    for label, rr in groups.items():
+        best = max(rr, key=lambda r: r["hv_max_any_run"])
+        means = [r["hv_mean"] for r in rr if r["hv_mean"] is not None]
+        top[label] = best["hv_max_any_run"]
+        w(f"- {label}: {len(rr)} configurations; highest HV of any run "
+          f"{best['hv_max_any_run']:.4f} ({NAMES[best['algorithm']]}, {best['scenario']}); "
+          f"highest mean {_f(max(means) if means else None)}; runs at >= 0.70: "
+          f"{sum(r['hv_max_any_run'] >= 0.70 for r in rr)} configurations with one.\n")
+    enforced = [v for k, v in top.items() if "not enforced" not in k]
+    free = [v for k, v in top.items() if "not enforced" in k]
+    if enforced and free:
+        yes = max(enforced) < 0.70 <= max(free)
+        w(f"- Answer: {'yes' if yes else 'not shown by these runs'}. With the clearance "
+          f"enforced no run exceeds {max(enforced):.4f} (the bound is {bound:.4f}); without it "
+          f"the best run reaches {max(free):.4f}.\n")
+    w("\n")
+
+
 # --------------------------------------------------------------------------- main
 
 def _parse(argv: list[str] | None) -> argparse.Namespace:
@@ -1055,15 +1314,23 @@ def _parse(argv: list[str] | None) -> argparse.Namespace:
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--out", default=os.path.join("results", "reproduction"))
     p.add_argument("--only", default=None,
-                   help="comma list of tables to run: table4,table5,table6,table7,safe")
+                   help="comma list of tables to run: " + ",".join(tables_spec()))
     p.add_argument("--readings", default=",".join(READINGS),
                    help="comma list of g3 readings: intended,literal-g3")
     p.add_argument("--keys", default=None,
                    help="comma list of configuration keys (READING__SCENARIO__ALGORITHM__MODEL) "
                         "to keep of the selected tables, e.g. for a small smoke run")
+    p.add_argument("--algorithms", default=None,
+                   help="comma list of algorithms (variants included, e.g. nsga2-pm+printed) to "
+                        "keep of the selected tables")
+    p.add_argument("--scenarios", default=None,
+                   help=f"comma list of scenarios to keep: {','.join(SCENARIOS)}")
     p.add_argument("--jobs", type=int, default=2,
                    help="worker processes, one configuration each (default 2: one per core)")
     p.add_argument("--resume", action="store_true", help="skip configurations already in OUT/runs/")
+    p.add_argument("--keep-order", action="store_true",
+                   help="run the configurations in the order given (--keys order, else table "
+                        "order) instead of longest first: for a reduced run cut short by time")
     p.add_argument("--fast-compile", choices=("auto", "on", "off"), default="auto",
                    help="compile with XLA's optimisation level 0 (about half the compile time, "
                         "4-5x the run time); auto: on when runs x generations <= "
@@ -1079,6 +1346,14 @@ def _parse(argv: list[str] | None) -> argparse.Namespace:
     if bad:
         p.error(f"--only: unknown table {bad[0]!r}; valid: {', '.join(tables_spec())}")
     a.keys = [s for s in (a.keys or "").split(",") if s] or None
+    cands = configurations(a.only, [r for r in READINGS])
+    for opt, valid in (("algorithms", {c["algorithm"] for c in cands}), ("scenarios", SCENARIOS)):
+        val = [s for s in (getattr(a, opt) or "").split(",") if s] or None
+        bad = [s for s in (val or []) if s not in valid]
+        if bad:
+            p.error(f"--{opt}: {bad[0]!r} is not in the selected tables; valid: "
+                    f"{', '.join(sorted(valid))}")
+        setattr(a, opt, val)
     a.readings = [s for s in a.readings.split(",") if s]
     bad = [s for s in a.readings if s not in READINGS]
     if bad or not a.readings:
@@ -1119,7 +1394,11 @@ def main(argv: list[str] | None = None) -> int:
     load0 = os.getloadavg()
     os.makedirs(args.out, exist_ok=True)
     cfgs = [c for c in configurations(args.only, args.readings)
-            if args.keys is None or c["key"] in args.keys]
+            if (args.keys is None or c["key"] in args.keys)
+            and (args.algorithms is None or c["algorithm"] in args.algorithms)
+            and (args.scenarios is None or c["scenario"] in args.scenarios)]
+    if args.keep_order and args.keys:
+        cfgs.sort(key=lambda c: args.keys.index(c["key"]))
     print(f"{len(cfgs)} configurations, {args.runs} runs x {args.generations} generations each, "
           f"{args.jobs} worker(s)", flush=True)
     want_fig9 = not args.no_figures and any(c["key"] == FIG9_KEY for c in cfgs)

@@ -73,14 +73,16 @@ def test_every_row_present(out, rows):
     got = {(r["reading"], r["table"], r["scenario"], r["algorithm"], r["constraint_model"])
            for r in rows}
     assert got == expected
-    # Table 5 and Table 7 under both readings share the base configuration; the ablation's
-    # row is Table 7's, the safe row the safe table's
-    assert len(rows) == len(expected) == 6
-    assert {r["table"] for r in rows} == {"table5", "table7", "safe"}
-    # the full reproduction: 5 x 3 + 6 (Table 7) per reading, 6 safe rows = 48 rows from 44
+    # Table 5 and Table 7 under both readings share the base configuration, which is also the
+    # "ours" row of the as-printed table and the base row of the ablation readings (intended);
+    # the ablation's row is Table 7's, the safe row the safe table's
+    assert len(rows) == len(expected) == 8
+    assert {r["table"] for r in rows} == {"table5", "table7", "safe", "printed", "table7-readings"}
+    # the full reproduction per reading: 5 x 3 (Tables 4-6) + 6 (Table 7) + 3 x 4 x 4 (the
+    # family as printed) + 2 x 13 (ablation readings); 15 safe rows: 205 rows from 165
     # distinct configurations
-    assert sum(len(spec["rows"]) * len(spec["readings"]) for spec in rep.tables_spec().values()) == 48
-    assert len(rep.configurations(None, list(rep.READINGS))) == 44
+    assert sum(len(spec["rows"]) * len(spec["readings"]) for spec in rep.tables_spec().values()) == 205
+    assert len(rep.configurations(None, list(rep.READINGS))) == 165
     assert out[1].count(" feasible ") == len(KEYS)  # one progress line per configuration
     for k in KEYS:  # each configuration ran under its own model and reading
         s = _summary(out[0], dict(zip(("reading", "scenario", "algorithm", "constraint_model"),
@@ -204,7 +206,7 @@ def test_tables_markdown_agrees_with_the_csv(out, rows):
         if p:
             assert math.isclose(float(cells[9]), float(p), rel_tol=5e-3)
         n += 1
-    assert n == len(rows) == 6
+    assert n == len(rows) == 8
     assert numeric >= 8  # the base configuration's rows in Tables 5 and 7 carry numbers
 
 
@@ -234,18 +236,63 @@ def test_figures_decode_to_drawn_images(out):
 def test_report_provenance_and_content(out):
     with open(os.path.join(out[0], "REPORT.md")) as fh:
         text = fh.read()
-    for k in ("command", "seed", "git_commit", "versions", "machine", "wall_time_s",
-              "load_average_start", f"scripts/reproduce.py --runs {RUNS} --generations {GENS} --pop-size {POP}"):
-        assert k in text, k
-    for section in ("Ranking of the algorithms", "Feasibility pattern", "HV levels",
-                    "certification", "Disagreements", "Not the paper's budget", "Figure 9"):
-        assert section in text, section
-    # The Figure 9 re-runs are exact prefixes of the sweep.
-    assert "equals the sweep's exactly" in text
     with open(os.path.join(out[0], "provenance.json")) as fh:
         prov = json.load(fh)
     assert prov["runs"] == RUNS and prov["generations"] == GENS and prov["pop_size"] == POP
     assert "jax" in prov["versions"] and "scipy" in prov["versions"]
+    # the provenance block says what provenance.json says, field by field
+    block = text.split("## Provenance\n\n```\n", 1)[1].split("```", 1)[0]
+    fields = {line[:20].strip(): line[21:] for line in block.splitlines()}
+    assert fields["command"] == prov["command"]
+    assert f"scripts/reproduce.py --runs {RUNS} --generations {GENS} --pop-size {POP}" in prov["command"]
+    for k in ("seed", "runs", "generations", "pop_size", "jobs", "git_commit", "wall_time_s"):
+        assert fields[k] == str(prov[k]), k
+    assert json.loads(fields["versions"]) == prov["versions"]
+    assert json.loads(fields["machine"]) == prov["machine"]
+    assert fields["load_average_start"] == str(prov["load_average_start"])
+    sections = [line[3:] for line in text.splitlines() if line.startswith("## ")]
+    for want in ("Ranking of the algorithms", "Feasibility pattern", "HV levels",
+                 "What the paper's sampling lets through (certification)", "Figure 9",
+                 "The configuration as printed, beside ours", "Readings of the ablations",
+                 "Is 0.70-0.73 reachable only without enforced clearance?",
+                 "Disagreements with the paper"):
+        assert any(s.startswith(want) for s in sections), want
+    assert "**Not the paper's budget** (2 runs x 40 generations" in text
+
+
+def test_report_numbers_match_the_runs(out, rows):
+    with open(os.path.join(out[0], "REPORT.md")) as fh:
+        text = fh.read()
+    # the feasibility table: every (scenario, algorithm) of Tables 4-7 that ran, its counts
+    # under both readings, and whether it agrees with the paper's N/A pattern
+    sec = text.split("## Feasibility pattern", 1)[1].split("\n## ", 1)[0]
+    table = [[c.strip() for c in line.strip("|").split("|")] for line in sec.splitlines()
+             if line.startswith("| ") and not line.startswith("| scenario")
+             and not line.startswith("|---")]
+    main = {(r["reading"], r["scenario"], r["algorithm"]): r for r in rows
+            if r["table"] in ("table5", "table7")}
+    want = {(sc, a) for _, sc, a in main}
+    got = {}
+    for sc, name, pub, fi, fl, agree, cert in table:
+        (a,) = [k for k, v in rep.NAMES.items() if v == name]
+        got[(sc, a)] = (pub, fi, fl, agree, cert)
+    assert set(got) == want
+    for (sc, a), (pub, fi, fl, agree, cert) in got.items():
+        ri, rl = main.get(("intended", sc, a)), main.get(("literal-g3", sc, a))
+        assert fi == (ri["feasible_runs"] if ri else "") and fl == (rl["feasible_runs"] if rl else "")
+        na = pub == "0 (N/A)"
+        assert na == (a == "nsga2-pm" or a == "ms-pm") == (ri["paper_na"] == "True")
+        assert agree == ("yes" if (int(ri["feasible_runs"]) == 0) == na else "**no**")
+        assert cert == ri["knees_certified"]
+    # Figure 9: the switch generation the report states is the median run's in the JSON
+    base = _summary(out[0], {"reading": "intended", "scenario": "scenario2",
+                             "algorithm": "ansga3-pps", "constraint_model": "paper"})
+    run, sw = base["median_run"], base["switch_generation"][base["median_run"]]
+    tc = math.ceil(0.6 * GENS)
+    sw = tc if sw < 0 else max(sw, 1)
+    assert (f"Median-HV run {run} of ANSGA-III-PPS on scenario 2, re-run by the runner with the "
+            f"sweep's keys and stopped early: the push stage ended after generation {sw}, "
+            f"T_c = {tc}. The re-runs' per-generation HV equals the sweep's exactly") in text
 
 
 def test_resume_skips_finished_configurations(out):
@@ -255,3 +302,118 @@ def test_resume_skips_finished_configurations(out):
     p = subprocess.run(cmd + SUBSET, cwd=ROOT, capture_output=True, text=True, timeout=300)
     assert p.returncode == 0, p.stderr[-2000:]
     assert "4 of 4 configurations already done, 0 to run" in p.stdout
+
+
+# --------------------------------------------------------------------------- ablation readings
+
+@pytest.fixture(scope="module")
+def de_case():
+    """A small population on scenario 3, its evaluated parents and the random numbers that
+    ``_de_variation`` draws (mating, crossover, donors), recomputed with the same keys."""
+    import jax
+
+    from uavjax import scenarios
+    from uavjax.algorithms.uav import UAVProblem
+    from uavjax.engine import operators
+    from uavjax.engine.core import VariationContext
+
+    problem = UAVProblem(scenarios.get("scenario3"))
+    n, nw = 12, problem.scenario.n_waypoints
+    pop = problem.evaluate(problem.sample(jax.random.PRNGKey(3), n), problem.data)
+    key = jax.random.PRNGKey(11)
+    k1, k2, k3, k4, k5 = jax.random.split(key, 5)
+    ia, ib = operators.tournament(k1, n, pop.cv), operators.tournament(k2, n, pop.cv)
+    child = operators.single_point_crossover(k3, pop.x[ia].reshape(n, nw - 2, 3),
+                                             pop.x[ib].reshape(n, nw - 2, 3)).reshape(n, -1)
+    r = np.asarray(operators.random_indices(k4, n, n, 3))
+    ctx = VariationContext(t=0, push=False, data=problem.data)
+    return {"problem": problem, "pop": pop, "key": key, "k5": k5, "child": np.asarray(child),
+            "r": r, "ctx": ctx, "x": np.asarray(pop.x, np.float64)}
+
+
+def _formula16_z(xy, scenario, margin):
+    """map(x, y) + h_min + margin by the independent Python terrain model, clipped."""
+    from reference_model import peaks, terrain_height
+
+    pk = peaks(scenario.terrain)
+    lo, hi = float(scenario.lower[2]), float(scenario.upper[2])
+    return np.array([min(max(terrain_height(float(a), float(b), pk) + float(scenario.h_min)
+                             + margin, lo), hi) for a, b in xy])
+
+
+def test_de_pm_reading_moves_only_drawn_waypoints(de_case):
+    import jax
+
+    from uavjax.algorithms import uav
+
+    c, problem = de_case, de_case["problem"]
+    F, rate, margin = 0.5, 0.5, 1e-3
+    var = uav._de_variation(problem, F, rate, False, "pm", margin)
+    out = np.asarray(var(c["key"], c["pop"], c["ctx"]), np.float64)
+    n, nf = c["child"].shape[0], c["child"].shape[1] // 3
+    # the preference-point mutation's count: round(N_w P_l) = 10 draws of a free waypoint
+    j = np.asarray(jax.random.randint(c["k5"], (n, 10), 0, nf))
+    lo, hi = np.asarray(problem.lower, np.float64), np.asarray(problem.upper, np.float64)
+    x, r = c["x"], c["r"]
+    v = np.clip(x[r[:, 0]] + F * (x[r[:, 1]] - x[r[:, 2]]), lo, hi).reshape(n, nf, 3)
+    child, got = c["child"].reshape(n, nf, 3), out.reshape(n, nf, 3)
+    moved_any = 0
+    for i in range(n):
+        drawn = set(j[i].tolist())
+        assert 1 <= len(drawn) <= 10
+        for w in range(nf):
+            if w in drawn:
+                moved_any += 1
+                np.testing.assert_allclose(got[i, w, :2], v[i, w, :2], atol=1e-4)
+                z = _formula16_z(got[i, w:w + 1, :2], problem.scenario, margin)[0]
+                assert abs(got[i, w, 2] - z) < 1e-4, (i, w, got[i, w, 2], z)
+            else:
+                np.testing.assert_array_equal(got[i, w], child[i, w])
+    assert moved_any >= n * 5  # about 8 distinct of 18 per child: the check had cases
+
+
+def test_de_vector_reading_sets_formula16_altitude_where_de_moved(de_case):
+    from uavjax.algorithms import uav
+    from uavjax.engine import operators
+
+    c, problem = de_case, de_case["problem"]
+    var = uav._de_variation(problem, 0.5, 0.5, False, "vector", 1e-3)
+    out = np.asarray(var(c["key"], c["pop"], c["ctx"]), np.float64)
+    x = c["pop"].x
+    r = c["r"]
+    u = np.asarray(operators.de_rand_1(c["k5"], c["child"], x[r[:, 0]], x[r[:, 1]], x[r[:, 2]],
+                                       problem.lower, problem.upper, F=0.5, CR=0.5), np.float64)
+    n, nf = u.shape[0], u.shape[1] // 3
+    u, child, got = u.reshape(n, nf, 3), c["child"].reshape(n, nf, 3), out.reshape(n, nf, 3)
+    moved = np.any(u != child, axis=-1)
+    assert 0 < moved.mean() < 1  # CR 0.5: some waypoints moved, some kept
+    np.testing.assert_array_equal(got[..., :2], u[..., :2])  # (x, y) are DE's
+    np.testing.assert_array_equal(got[~moved], child[~moved])
+    z = _formula16_z(got[moved][:, :2], problem.scenario, 1e-3)
+    np.testing.assert_allclose(got[moved][:, 2], z, atol=1e-4)
+    # and the first reading is DE/rand/1 with binomial crossover, nothing after it
+    first = uav._de_variation(problem, 0.5, 0.5, False)
+    np.testing.assert_array_equal(np.asarray(first(c["key"], c["pop"], c["ctx"])),
+                                  u.reshape(n, -1).astype(np.float32))
+
+
+def test_variant_configurations_and_names():
+    from uavjax.algorithms.uav import ABLATION_READINGS
+    from uavjax.engine.registry import ALGORITHMS
+
+    assert rep.ABLATION_READINGS == ABLATION_READINGS
+    assert set(ABLATION_READINGS) <= set(ALGORITHMS)
+    assert rep.split_algorithm("nsga2-pm+printed") == ("nsga2-pm", {"altitude": "point",
+                                                                    "local_rate": 0.5})
+    assert rep.split_algorithm("ms-pm") == ("ms-pm", {})
+    assert rep.paper_row("ansga3-pps-knee-vec+rate1") == "ansga3-pps-knee"
+    assert rep.NAMES["nsga2-pm+printed"] == "NSGA-II-PM [as printed]"
+    algs = {c["algorithm"] for c in rep.configurations(None, list(rep.READINGS))}
+    for a in algs:  # every configuration names a registered algorithm and known options
+        base, opts = rep.split_algorithm(a)
+        assert base in ALGORITHMS and set(opts) <= {"altitude", "local_rate"}
+    # the preference-point family as printed, each departure alone and ours, on every
+    # scenario, under both readings; the certified model for all five of Tables 4-6
+    spec = rep.tables_spec()
+    assert len(spec["printed"]["rows"]) == 3 * 4 * 4 and spec["printed"]["readings"] == rep.READINGS
+    assert {a for _, a, _ in spec["safe"]["rows"]} == set(rep.PAPER_ALGORITHMS)

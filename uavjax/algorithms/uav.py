@@ -15,6 +15,12 @@ name                 selection    constraint handling   offspring
 ``ansga3-pps-knee``  A-NSGA-III   PPS, push on g5       single-point crossover + DE/best/1
                                                         with the knee point as best
 ===================  ===========  ====================  =====================================
+
+Other readings of the ablations, named ``ansga3-pps-{de,knee}-pm`` (DE on ``(x, y)`` of the
+waypoints the preference-point mutation draws, Formula 16's altitude) and
+``ansga3-pps-{de,knee}-vec`` (DE on the whole vector, then Formula 16's altitude on every
+waypoint it changed); their ``local_rate`` is the binomial rate (``-vec``) or the share of
+``N_w`` drawn (``-pm``), Table 3's 0.5 by default.
 """
 
 from __future__ import annotations
@@ -152,13 +158,24 @@ def _pm_variation(params: uv.PMParams, always_pull: bool = False) -> ga.Variatio
     return variation
 
 
-def _de_variation(problem: UAVProblem, F: float, rate: float, knee_base: bool) -> ga.Variation:
+def _de_variation(problem: UAVProblem, F: float, rate: float, knee_base: bool,
+                  reading: str = "child", z_margin: float = 0.0) -> ga.Variation:
     """Single-point crossover on the waypoint sequence, then DE on the child.
 
     DE/rand/1 (``v = x_r1 + F (x_r2 - x_r3)``) or DE/best/1 with the population's knee point as
-    ``best`` (``v = x_knee + F (x_r1 - x_r2)``), binomial crossover with rate ``rate`` (the
-    local mutation rate ``P_l`` of Table 3, so that as many coordinates change as under the
-    preference-point mutation).
+    ``best`` (``v = x_knee + F (x_r1 - x_r2)``). ``reading`` says how ``v`` meets the child:
+
+    * ``"child"``: binomial crossover with rate ``rate`` on all coordinates (the local
+      mutation rate ``P_l`` of Table 3, so that as many coordinates change as under the
+      preference-point mutation);
+    * ``"vector"``: the same, then every waypoint DE changed gets Formula 16's altitude
+      ``map(x, y) + h_min``;
+    * ``"pm"``: the waypoints the preference-point mutation would move (``round(N_w rate)``
+      uniform draws of a free waypoint) take the ``(x, y)`` of ``v`` and Formula 16's
+      altitude; the others stay as crossover left them.
+
+    The three share the mating, the crossover and the donors' random numbers, so that they
+    differ only in what the mutant vector replaces.
     """
     nw = problem.scenario.n_waypoints
 
@@ -174,13 +191,48 @@ def _de_variation(problem: UAVProblem, F: float, rate: float, knee_base: bool) -
         if knee_base:
             from uavjax.metrics import knee
 
-            best = pop.x[knee(pop.f, sorting.nd_rank(pop.f, pop.cv) == 0)]
-            return operators.de_best_1(k5, child, best, pop.x[r[:, 0]], pop.x[r[:, 1]],
-                                       problem.lower, problem.upper, F=F, CR=rate)
-        return operators.de_rand_1(k5, child, pop.x[r[:, 0]], pop.x[r[:, 1]], pop.x[r[:, 2]],
-                                   problem.lower, problem.upper, F=F, CR=rate)
+            base = pop.x[knee(pop.f, sorting.nd_rank(pop.f, pop.cv) == 0)]
+            donors = (jnp.broadcast_to(base, child.shape), pop.x[r[:, 0]], pop.x[r[:, 1]])
+        else:
+            donors = (pop.x[r[:, 0]], pop.x[r[:, 1]], pop.x[r[:, 2]])
+        if reading == "pm":
+            return _de_on_drawn_waypoints(k5, child, donors, F, rate, ctx, problem, z_margin)
+        u = operators.de_rand_1(k5, child, *donors, problem.lower, problem.upper, F=F, CR=rate)
+        if reading == "vector":
+            moved = jnp.any((u != child).reshape(n, nw - 2, 3), axis=-1)
+            return _formula16_altitude(u, moved, ctx, problem, z_margin)
+        return u
 
     return variation
+
+
+def _formula16_altitude(x, moved, ctx, problem: UAVProblem, z_margin: float):
+    """``x (N, D)`` with every waypoint where ``moved (N, N_w - 2)`` at ``map(x, y) + h_min``
+    (plus ``z_margin``, clipped into the box), as Formula 16 sets a mutated waypoint."""
+    from uavjax.terrain import height
+
+    scen = scenario_of(ctx.data)
+    w = x.reshape(moved.shape + (3,))
+    z = height(w[..., 0], w[..., 1], scen.terrain) + scen.h_min + z_margin
+    z = jnp.clip(z, problem.lower[2], problem.upper[2])
+    return w.at[..., 2].set(jnp.where(moved, z, w[..., 2])).reshape(x.shape)
+
+
+def _de_on_drawn_waypoints(key, child, donors, F, rate, ctx, problem: UAVProblem,
+                           z_margin: float):
+    """The ``"pm"`` reading of :func:`_de_variation`: ``round(N_w rate)`` draws of a free
+    waypoint per child, as the preference-point mutation draws them; each drawn waypoint
+    takes the mutant's ``(x, y)`` (clipped into the box) and Formula 16's altitude. A waypoint
+    drawn twice gets the same value twice (one mutant vector per child)."""
+    n, d = child.shape
+    nf = d // 3
+    n_draws = uv.n_mutations(nf + 2, rate)
+    j = jax.random.randint(key, (n, n_draws), 0, nf)
+    moved = jnp.any(jax.nn.one_hot(j, nf, dtype=bool), axis=1)
+    v = donors[0] + F * (donors[1] - donors[2])
+    v = jnp.clip(v, problem.lower, problem.upper)
+    x = jnp.where(jnp.repeat(moved, 3, axis=1), v, child)
+    return _formula16_altitude(x, moved, ctx, problem, z_margin)
 
 
 #: Table 3's local mutation rate ``P_l``.
@@ -243,14 +295,16 @@ def ms_pm(problem, pop_size, generations, **options) -> Algorithm:
                          **options)
 
 
-def _ablation(name: str, knee_base: bool, description: str):
-    """Table 7's ablations: ANSGA-III-PPS with DE in place of the preference-point mutation."""
+def _ablation(name: str, knee_base: bool, description: str, reading: str = "child"):
+    """Table 7's ablations: ANSGA-III-PPS with DE in place of the preference-point mutation
+    (``reading``: how the DE vector meets the crossover child, see :func:`_de_variation`)."""
 
     def factory(problem, pop_size, generations, F=0.5, **options) -> Algorithm:
-        rate = _uav_options(problem, name, options, TABLE3_LOCAL_RATE).local_rate
+        pm = _uav_options(problem, name, options, TABLE3_LOCAL_RATE)
+        variation = _de_variation(problem, F, pm.local_rate, knee_base, reading, pm.z_margin)
         return ga.make_ga(problem, pop_size, name=name, survival=ga.ANSGA3,
                           constraints=_table3_pps(generations, options),
-                          variation=_de_variation(problem, F, rate, knee_base), **options)
+                          variation=variation, **options)
 
     factory.__doc__ = description
     return factory
@@ -267,8 +321,27 @@ ALGORITHMS = {
     "ansga3-pps-knee": _ablation(
         "ansga3-pps-knee", True,
         "Ablation ANSGA-III-PPS-KNEE: DE/best/1 with the knee point as best"),
+    # Other readings of Table 7: what the DE vector replaces in the child.
+    "ansga3-pps-de-pm": _ablation(
+        "ansga3-pps-de-pm", False,
+        "Ablation reading: DE/rand/1 on (x, y) of the waypoints the preference-point mutation "
+        "draws, Formula 16's altitude", "pm"),
+    "ansga3-pps-knee-pm": _ablation(
+        "ansga3-pps-knee-pm", True,
+        "Ablation reading: DE/best/1 (knee) on (x, y) of the waypoints the preference-point "
+        "mutation draws, Formula 16's altitude", "pm"),
+    "ansga3-pps-de-vec": _ablation(
+        "ansga3-pps-de-vec", False,
+        "Ablation reading: DE/rand/1 on the whole vector, then Formula 16's altitude", "vector"),
+    "ansga3-pps-knee-vec": _ablation(
+        "ansga3-pps-knee-vec", True,
+        "Ablation reading: DE/best/1 (knee) on the whole vector, then Formula 16's altitude",
+        "vector"),
 }
 
 #: The paper's algorithms, in the order of its tables.
 PAPER_ALGORITHMS = ("ansga3-pps", "pps", "ansga3-pm", "nsga2-pm", "ms-pm")
 ABLATIONS = ("ansga3-pps-de", "ansga3-pps-knee")
+#: Other readings of Table 7's ablations (the row of the paper each one stands for).
+ABLATION_READINGS = {"ansga3-pps-de-pm": "ansga3-pps-de", "ansga3-pps-knee-pm": "ansga3-pps-knee",
+                     "ansga3-pps-de-vec": "ansga3-pps-de", "ansga3-pps-knee-vec": "ansga3-pps-knee"}
