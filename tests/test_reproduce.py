@@ -32,7 +32,7 @@ SCRIPT = os.path.join(ROOT, "scripts", "reproduce.py")
 RUNS, GENS, POP = 2, 40, 40
 KEYS = ["intended__scenario2__ansga3-pps__paper", "intended__scenario2__ansga3-pps-de__paper",
         "literal-g3__scenario2__ansga3-pps__paper", "intended__scenario2__ansga3-pps__safe"]
-SUBSET = ["--only", "table5,table7,safe", "--readings", "intended,literal-g3", "--keys", ",".join(KEYS)]
+SUBSET = ["--only", "table5,table7,safe,printed,table7-readings", "--readings", "intended,literal-g3", "--keys", ",".join(KEYS)]
 
 
 def _load_script():
@@ -73,10 +73,10 @@ def test_every_row_present(out, rows):
     got = {(r["reading"], r["table"], r["scenario"], r["algorithm"], r["constraint_model"])
            for r in rows}
     assert got == expected
-    # Table 5 and Table 7 under both readings share the base configuration, which is also the
-    # "ours" row of the as-printed table and the base row of the ablation readings (intended);
-    # the ablation's row is Table 7's, the safe row the safe table's
-    assert len(rows) == len(expected) == 8
+    # Table 5, Table 7, the as-printed table ("ours") and the ablation readings (base row)
+    # share the base configuration under both readings; the ablation stands in Table 7 and
+    # among the ablation readings; the safe row in the safe table
+    assert len(rows) == len(expected) == 11
     assert {r["table"] for r in rows} == {"table5", "table7", "safe", "printed", "table7-readings"}
     # the full reproduction per reading: 5 x 3 (Tables 4-6) + 6 (Table 7) + 3 x 4 x 4 (the
     # family as printed) + 2 x 13 (ablation readings); 15 safe rows: 205 rows from 165
@@ -148,7 +148,7 @@ def test_ranksum_columns_recomputed(out, rows):
         # ranks give |z| = 2 / sqrt(5/3)): no row can be significant, whatever the HVs.
         # (The + and - markers are tested on constructed samples below.)
         assert float(p) > 0.12 and mark == "="
-    assert others == 1  # the ablation's row
+    assert others == 2  # the ablation's rows (Table 7 and the ablation readings)
 
 
 def test_ranksum_marker_direction():
@@ -206,7 +206,7 @@ def test_tables_markdown_agrees_with_the_csv(out, rows):
         if p:
             assert math.isclose(float(cells[9]), float(p), rel_tol=5e-3)
         n += 1
-    assert n == len(rows) == 8
+    assert n == len(rows) == 11
     assert numeric >= 8  # the base configuration's rows in Tables 5 and 7 carry numbers
 
 
