@@ -267,7 +267,7 @@ def test_report_numbers_match_the_runs(out, rows):
     # under both readings, and whether it agrees with the paper's N/A pattern
     sec = text.split("## Feasibility pattern", 1)[1].split("\n## ", 1)[0]
     table = [[c.strip() for c in line.strip("|").split("|")] for line in sec.splitlines()
-             if line.startswith("| ") and not line.startswith("| scenario")
+             if line.startswith("| ") and not line.startswith("| scenario |")
              and not line.startswith("|---")]
     main = {(r["reading"], r["scenario"], r["algorithm"]): r for r in rows
             if r["table"] in ("table5", "table7")}
