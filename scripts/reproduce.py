@@ -1140,7 +1140,7 @@ def make_report(rows: list[dict[str, Any]], summaries: dict[str, dict[str, Any]]
     _report_ablations(w, main, prov, disagreements)
     _report_figure9(w, fig9)
     report_printed(rows, w)
-    report_ablation_readings(rows, w)
+    report_ablation_readings(rows, w, prov["out"])
     report_clearance(rows, w)
 
     w("## Disagreements with the paper, and their most likely reasons\n\n")
@@ -1243,8 +1243,9 @@ def report_printed(rows: list[dict[str, Any]], w) -> None:
     w("\n")
 
 
-def report_ablation_readings(rows: list[dict[str, Any]], w) -> None:
-    """Table 7 under each reading of the ablations, and which reading comes closest."""
+def report_ablation_readings(rows: list[dict[str, Any]], w, out: str) -> None:
+    """Table 7 under each reading of the ablations, and which reading comes closest; for a
+    reading with no feasible run, what its median run's final members violate."""
     t = _by_table(rows, "table7-readings")
     if not t:
         return
@@ -1283,6 +1284,9 @@ def report_ablation_readings(rows: list[dict[str, Any]], w) -> None:
                 else:
                     w(f"- {rd}, {sc}, {NAMES[target]}: none of the {len(cand)} readings run "
                       "ends feasible.\n")
+                for r in cand:
+                    if r["feasible_runs"] == 0:
+                        w(f"  - {NAMES[r['algorithm']]}: {_violations_text(r, out)}\n")
             if base is not None:
                 others = [r for (r_, s_, a), r in t.items() if r_ == rd and s_ == sc and a != BASE]
                 beaten = [r for r in others if (r["hv_mean"] or 0.0) < (base["hv_mean"] or 0.0)
