@@ -152,22 +152,47 @@ def evaluate(
     Returns:
       :class:`Evaluation`.
     """
-    literal = scenario.literal_g3 if literal_g3 is None else bool(literal_g3)
-    safe = scenario.constraint_model == "safe"
-    if scenario.constraint_model not in ("paper", "safe"):
-        raise ValueError(f"unknown constraint_model {scenario.constraint_model!r}")
-    p = jnp.clip(jnp.asarray(paths, jnp.float32), -_BIG, _BIG)
-    if p.ndim < 2 or p.shape[-1] != 3 or p.shape[-2] < 2:
-        raise ValueError(f"paths must have shape (..., N_w, 3) with N_w >= 2, got {p.shape}")
+    literal, safe = _model_of(scenario, literal_g3)
+    p = _as_paths(paths)
     d = p[..., 1:, :] - p[..., :-1, :]  # (..., S, 3)
     seg_len = _norm(d)
     f1, g1, g2, g4 = _geometry_terms(p, d, seg_len, scenario, safe)
-    if safe:
-        f2, c3_raw = _safe_terrain(p, d, seg_len, scenario, literal)
-        c5 = _safe_nofly(p, d, scenario)
-    else:
-        f2, c3_raw = _paper_terrain(p, d, scenario, literal)
-        c5 = _paper_nofly(_samples(p, d, scenario.n_samples), scenario)
+    terms = _safe_terms if safe else _paper_terms
+    f2, c3_raw, c5 = terms(p, d, seg_len, scenario, literal)
+    return _verdict(f1, f2, g1, g2, g4, c3_raw, c5)
+
+
+def _model_of(scenario: Scenario, literal_g3: bool | None) -> tuple[bool, bool]:
+    """``(literal, safe)``: Formula 9 as printed or as intended, and the constraint model."""
+    literal = scenario.literal_g3 if literal_g3 is None else bool(literal_g3)
+    if scenario.constraint_model not in ("paper", "safe"):
+        raise ValueError(f"unknown constraint_model {scenario.constraint_model!r}")
+    return literal, scenario.constraint_model == "safe"
+
+
+def _as_paths(paths) -> jax.Array:
+    """float32 paths clipped to +-_BIG, checked to be ``(..., N_w, 3)`` with ``N_w >= 2``."""
+    p = jnp.clip(jnp.asarray(paths, jnp.float32), -_BIG, _BIG)
+    if p.ndim < 2 or p.shape[-1] != 3 or p.shape[-2] < 2:
+        raise ValueError(f"paths must have shape (..., N_w, 3) with N_w >= 2, got {p.shape}")
+    return p
+
+
+def _safe_terms(p, d, seg_len, scenario: Scenario, literal: bool):
+    """f2, the raw per-segment terrain terms and the no-fly terms of the safe model."""
+    f2, c3_raw = _safe_terrain(p, d, seg_len, scenario, literal)
+    return f2, c3_raw, _safe_nofly(p, d, scenario)
+
+
+def _paper_terms(p, d, seg_len, scenario: Scenario, literal: bool):
+    """f2, the raw per-segment terrain terms and the no-fly terms of the paper model."""
+    f2, c3_raw = _paper_terrain(p, d, scenario, literal)
+    return f2, c3_raw, _paper_nofly(_samples(p, d, scenario.n_samples), scenario)
+
+
+def _verdict(f1, f2, g1, g2, g4, c3_raw, c5) -> Evaluation:
+    """The five constraints (g3 and g5 summed over segments, g3 clipped at 0), CV and the
+    per-segment terms, as an :class:`Evaluation`."""
     c3 = jnp.maximum(c3_raw, 0.0)
     g3 = jnp.maximum(jnp.sum(c3_raw, axis=-1), 0.0)
     g5 = jnp.sum(c5, axis=-1)

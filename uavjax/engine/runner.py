@@ -23,7 +23,7 @@ import json
 import os
 import time
 from collections.abc import Callable
-from typing import Any
+from typing import Any, NamedTuple
 
 import jax
 import jax.numpy as jnp
@@ -316,6 +316,45 @@ def _result(algorithm: Algorithm, state, history: list[dict], runs: int, setting
     )
 
 
+class _Sweep(NamedTuple):
+    """A sweep's configuration, checked and laid out for the compiled loop."""
+
+    settings: dict  # recorded in the result, fingerprinted for checkpoints
+    chunk: int  # generations per compiled chunk
+    mesh: Any  # the devices the run axis is sharded over, or None
+    padded: int  # runs padded to a multiple of the device count
+    keys: jax.Array  # (padded, 2) per-run keys
+    init_keys: jax.Array  # (padded, 2) keys of ``init``
+    hv_ref: np.ndarray | None
+    leaves: list | None  # the problem's data as a list of leaves
+    data_def: Any  # their tree structure
+    ckpt: _Checkpoint | None
+
+
+def _plan(algorithm: Algorithm, generations: int, runs: int, seed: int, keys, data, hv_ref,
+          chunk: int | None, checkpoint_dir: str | None, settings: dict | None,
+          shard: bool) -> _Sweep:
+    """Check the sizes and lay the sweep out: chunk length, mesh, keys and data leaves."""
+    for label, value in (("generations", generations), ("runs", runs)):
+        if value < 1:
+            raise ValueError(f"{label} must be >= 1, got {value}")
+    settings = dict(settings or {})
+    settings.update(algorithm=algorithm.name, runs=runs, seed=seed, generations=generations)
+    chunk = (50 if checkpoint_dir else generations) if chunk is None else chunk
+    chunk = max(1, min(int(chunk), generations))
+    mesh, padded = _mesh_for(runs) if shard else (None, runs)
+    keys, init_keys = _sweep_keys(keys, seed, runs, padded, mesh)
+    # The data enters as its list of leaves: a compiled sweep then also accepts the data of
+    # another problem of the same structure whose static labels (a scenario's name) differ.
+    raw = algorithm.data if data is None else data
+    leaves, data_def = (None, None) if raw is None else jax.tree_util.tree_flatten(raw)
+    # The chunk length is left out of the fingerprint: results do not depend on it.
+    ckpt = _Checkpoint(checkpoint_dir, _fingerprint(settings)) if checkpoint_dir else None
+    return _Sweep(settings, chunk, mesh, padded, keys, init_keys,
+                  None if hv_ref is None else np.asarray(hv_ref, np.float32), leaves, data_def,
+                  ckpt)
+
+
 def run_algorithm(
     algorithm: Algorithm,
     generations: int,
@@ -354,35 +393,21 @@ def run_algorithm(
       problem: the problem the algorithm was built on; if it declares a ``cache_key``, the
         compiled sweep is kept and reused by calls that differ only in data and seed.
     """
-    for label, value in (("generations", generations), ("runs", runs)):
-        if value < 1:
-            raise ValueError(f"{label} must be >= 1, got {value}")
-    settings = dict(settings or {})
-    settings.update(algorithm=algorithm.name, runs=runs, seed=seed, generations=generations)
-    chunk = (50 if checkpoint_dir else generations) if chunk is None else chunk
-    chunk = max(1, min(int(chunk), generations))
-    mesh, padded = _mesh_for(runs) if shard else (None, runs)
-    keys, init_keys = _sweep_keys(keys, seed, runs, padded, mesh)
-    hv_ref_np = None if hv_ref is None else np.asarray(hv_ref, np.float32)
-    # The data enters as its list of leaves: a compiled sweep then also accepts the data of
-    # another problem of the same structure whose static labels (a scenario's name) differ.
-    raw = algorithm.data if data is None else data
-    leaves, data_def = (None, None) if raw is None else jax.tree_util.tree_flatten(raw)
-    # The chunk length is left out of the fingerprint: results do not depend on it.
-    ckpt = _Checkpoint(checkpoint_dir, _fingerprint(settings)) if checkpoint_dir else None
-
+    sweep = _plan(algorithm, generations, runs, seed, keys, data, hv_ref, chunk, checkpoint_dir,
+                  settings, shard)
     t_compile = time.perf_counter()
     init_c, advance_c, state_shape = _compiled(
-        _executable_key(problem, settings, chunk, hv_ref_np, progress, runs, padded, leaves),
-        (init_keys, keys, leaves, mesh),
-        lambda: _sweep_functions(algorithm, generations, chunk, hv_ref_np, data_def,
-                                 progress is not None))
+        _executable_key(problem, sweep.settings, sweep.chunk, sweep.hv_ref, progress, runs,
+                        sweep.padded, sweep.leaves),
+        (sweep.init_keys, sweep.keys, sweep.leaves, sweep.mesh),
+        lambda: _sweep_functions(algorithm, generations, sweep.chunk, sweep.hv_ref,
+                                 sweep.data_def, progress is not None))
     compile_time = time.perf_counter() - t_compile
 
     t_run = time.perf_counter()
     with _listening(progress) as listener:
-        t0, state, history = _start(ckpt, resume, init_c, init_keys, leaves, state_shape, mesh,
-                                    progress, generations)
-        state, history = _advance_all(advance_c, state, t0, generations, chunk, keys, leaves,
-                                      listener, ckpt, history)
-        return _result(algorithm, state, history, runs, settings, compile_time, t_run)
+        t0, state, history = _start(sweep.ckpt, resume, init_c, sweep.init_keys, sweep.leaves,
+                                    state_shape, sweep.mesh, progress, generations)
+        state, history = _advance_all(advance_c, state, t0, generations, sweep.chunk,
+                                      sweep.keys, sweep.leaves, listener, sweep.ckpt, history)
+        return _result(algorithm, state, history, runs, sweep.settings, compile_time, t_run)
