@@ -3,6 +3,7 @@ compile time with and without the persistent compilation cache.
 
     python scripts/bench.py [--quick | --reduced] [--skip-pymoo] [--skip-scaling] [--skip-compile]
                             [--reps 3] [--reps-others 1] [--out results/bench] [--label NAME]
+    python scripts/bench.py --compile-breakdown ansga3-pps   # where a cold compile goes
 
 What it measures (one process, compile time always apart from run time):
 
@@ -390,6 +391,80 @@ def worker_compile(runs: int, gens: int) -> None:
     r = uavjax.optimize(SCENARIO, "ansga3-pps", pop_size=POP, generations=gens, runs=runs, seed=0)
     print(json.dumps({"import_s": t_import, "compile_s": r.compile_time, "run_s": r.run_time,
                       "process_s": time.perf_counter() - t0}), flush=True)
+
+
+def _hlo_ops(compiled) -> dict:
+    """Instruction, while-loop, sort and fusion counts of a compiled program's optimised HLO."""
+    text = compiled.as_text()
+    return {"ops": len(re.findall(r"^\s+\S+ = ", text, flags=re.M)),
+            "while": text.count(" while("), "sort": text.count(" sort("),
+            "fusion": text.count(" fusion(")}
+
+
+def _lower_compile(fn, *args) -> dict:
+    """Seconds to trace and lower ``fn`` (to StableHLO) and to compile it (XLA), apart;
+    ``fn`` is jitted unless it already is."""
+    import jax
+
+    t = time.perf_counter()
+    lowered = (fn if hasattr(fn, "lower") else jax.jit(fn)).lower(*args)
+    t_lower = time.perf_counter() - t
+    t = time.perf_counter()
+    compiled = lowered.compile()
+    return {"lower_s": t_lower, "compile_s": time.perf_counter() - t, **_hlo_ops(compiled)}
+
+
+def compile_breakdown(algorithm: str, runs: int, gens: int, chunk: int) -> dict:
+    """Where a cold compile goes: the runner's two programs (``init`` and one chunk of
+    ``advance``, as the CLI builds them, with the HV record and the progress callback) traced
+    and lowered apart from XLA's compile, and for ansga3-pps the step's pieces of
+    ``scripts/profile_step.py`` compiled one by one (30 runs vmapped, as in the sweep)."""
+    import jax
+    import jax.numpy as jnp
+    import numpy as np
+
+    from uavjax.algorithms.uav import HV_REF
+    from uavjax.api import as_problem, with_init
+    from uavjax.engine import registry, runner
+
+    prob = with_init(as_problem(SCENARIO, None), "seeded", POP)
+    alg = registry.build(algorithm, prob, POP, gens)
+    leaves, data_def = jax.tree_util.tree_flatten(alg.data)
+    keys = runner.run_keys(0, runs)
+    init_keys = jax.vmap(lambda k: jax.random.fold_in(k, 0x7FFFFFFF))(keys)
+    init, advance = runner._sweep_functions(alg, gens, chunk, np.asarray(HV_REF, np.float32),
+                                            data_def, True)
+    out = {"algorithm": algorithm, "runs": runs, "chunk": chunk,
+           "init": _lower_compile(init, init_keys, leaves)}
+    state = jax.eval_shape(init, init_keys, leaves)
+    out["advance"] = _lower_compile(advance, state, jnp.int32(0), keys, leaves, jnp.int32(0))
+    if algorithm != "ansga3-pps":
+        return out
+    from profile_step import pieces  # noqa: PLC0415
+
+    p = pieces(prob, POP, gens)
+    h = jax.eval_shape(p["pps"], state)
+    off_x = jax.eval_shape(p["offspring"], keys, state, h)
+    pool, infeasible, order_cv, ideal = jax.eval_shape(
+        p["pool_judge"], state, h, jax.eval_shape(p["evaluate"], off_x))
+    idx = jax.eval_shape(p["select"], keys, pool, order_cv, infeasible, state.selection, ideal)
+    fn = jax.eval_shape(p["take_norm"], pool, idx, ideal)[1]
+    args = {"pps": (state,), "offspring": (keys, state, h), "evaluate": (off_x,),
+            "pool_judge": (state, h, jax.eval_shape(p["evaluate"], off_x)),
+            "select": (keys, pool, order_cv, infeasible, state.selection, ideal),
+            "take_norm": (pool, idx, ideal), "adapt": (state.selection, fn)}
+    out["pieces"] = {k: _lower_compile(p[k], *a) for k, a in args.items()}
+    return out
+
+
+def print_breakdown(rec: dict) -> None:
+    print(f"{rec['algorithm']}, {rec['runs']} runs, chunk {rec['chunk']}, load {loadavg()}")
+    rows = [("init", rec["init"]), ("advance", rec["advance"])]
+    rows += [(f"  piece {k}", v) for k, v in rec.get("pieces", {}).items()]
+    for name, r in rows:
+        print(f"{name:22s} lower {r['lower_s']:6.2f} s  XLA {r['compile_s']:6.2f} s  "
+              f"ops {r['ops']:6d}  while {r['while']:3d}  sort {r['sort']:2d}  "
+              f"fusion {r['fusion']:4d}")
 
 
 def _vmhwm_mb(pid: int) -> float | None:
@@ -789,8 +864,14 @@ def main() -> None:
     ap.add_argument("--seed", type=int, default=0)
     ap.add_argument("--out", default=None)
     ap.add_argument("--label", default=None)
+    ap.add_argument("--compile-breakdown", default=None, metavar="ALGORITHM",
+                    help="only: trace/lower vs XLA compile of the runner's programs and the "
+                         "step's pieces, with HLO op counts (no persistent cache)")
     ap.add_argument("--worker", nargs="+", help=argparse.SUPPRESS)
     a = ap.parse_args()
+    if a.compile_breakdown:
+        print_breakdown(compile_breakdown(a.compile_breakdown, 30, 500, 50))
+        return
     if a.worker:
         kind, *vals = a.worker
         if kind == "scale":

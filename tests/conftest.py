@@ -1,7 +1,12 @@
-"""Shared test set-up: fast compiles, and one persistent XLA compilation cache for the session.
+"""Shared test set-up: fast compiles, and one persistent XLA compilation cache kept across runs.
 
-Configurations that differ only in problem data (the three paper scenarios, for example)
-compile once; subprocesses (the CLI tests) read the same cache through UAVJAX_CACHE_DIR.
+Compiling is most of the suite's time. The cache lives in ``$UAVJAX_TEST_CACHE_DIR``, by
+default ``~/.cache/uavjax/test-xla``, so a second run of the suite (or of one test file) reads
+every program it compiled before instead of compiling it again; ``UAVJAX_TEST_CACHE_DIR=fresh``
+starts from an empty temporary cache (a cold run, for timing the suite). Entries are keyed by
+the program, the XLA flags and the jax/jaxlib versions, so a changed function or flag simply
+compiles anew. Subprocesses (the CLI tests, the identity child) read the same cache through
+``UAVJAX_CACHE_DIR``.
 """
 
 import os
@@ -10,13 +15,26 @@ import tempfile
 # Tests check values, not speed: XLA's backend optimisation level 0 compiles 2-3x faster
 # (compiling is most of the suite's time) and runs the tiny test problems slower, which
 # costs less. Set before the first computation starts the backend; subprocesses inherit it.
+# The bit-identity claims are checked at the default level too, in tests/test_identity.py.
 if "xla_backend_optimization_level" not in os.environ.get("XLA_FLAGS", ""):
     os.environ["XLA_FLAGS"] = (os.environ.get("XLA_FLAGS", "") + " --xla_backend_optimization_level=0").strip()
 
 import jax  # noqa: E402
 
-_CACHE = os.environ.get("UAVJAX_TEST_CACHE_DIR") or tempfile.mkdtemp(prefix="uavjax-xla-")
+
+def _cache_dir() -> str:
+    chosen = os.environ.get("UAVJAX_TEST_CACHE_DIR", "")
+    if chosen == "fresh":
+        return tempfile.mkdtemp(prefix="uavjax-xla-")
+    path = chosen or os.path.join(os.path.expanduser("~"), ".cache", "uavjax", "test-xla")
+    os.makedirs(path, exist_ok=True)
+    return path
+
+
+_CACHE = _cache_dir()
 os.environ["UAVJAX_CACHE_DIR"] = _CACHE
 jax.config.update("jax_compilation_cache_dir", _CACHE)
-jax.config.update("jax_persistent_cache_min_compile_time_secs", 0.5)
+# Every program is kept, however quick its compile: at level 0 most of the suite's programs
+# compile in well under a second each, and together they are most of its time.
+jax.config.update("jax_persistent_cache_min_compile_time_secs", 0.0)
 jax.config.update("jax_persistent_cache_min_entry_size_bytes", 0)

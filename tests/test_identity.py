@@ -27,11 +27,14 @@ import pytest
 GENS = 6
 
 _CHILD = textwrap.dedent("""
-    import json, sys
+    import json, os, sys
     import jax
     import numpy as np
     from uavjax.engine import runner
 
+    # The suite's persistent cache (conftest.py), for the default level's programs too.
+    jax.config.update("jax_compilation_cache_dir", os.environ["UAVJAX_CACHE_DIR"])
+    jax.config.update("jax_persistent_cache_min_compile_time_secs", 0.0)
     assert len(jax.devices()) == 4 and jax.devices()[0].platform == "cpu", jax.devices()
     seen = []
     _orig = runner._mesh_for

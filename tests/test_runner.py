@@ -53,8 +53,10 @@ def test_chunks_equal_one_scan(alg, sweep):
 
 
 def test_progress_called_every_generation(alg):
+    # Chunks of 5 (the program of the interrupted run below): the masked generations past the
+    # end of the last chunk report nothing.
     seen = []
-    run_algorithm(alg, GENS, runs=2, seed=1, progress=lambda d, t: seen.append((d, t)))
+    run_algorithm(alg, GENS, runs=3, seed=1, chunk=5, progress=lambda d, t: seen.append((d, t)))
     jax.effects_barrier()
     assert sorted(d for d, _ in seen) == list(range(1, GENS + 1))
     assert all(t == GENS for _, t in seen)
@@ -80,9 +82,9 @@ def test_interrupted_then_resumed_equals_uninterrupted(alg, sweep, tmp_path):
 
 
 def test_resume_refuses_other_settings(alg, tmp_path):
-    run_algorithm(alg, GENS, runs=2, seed=1, chunk=6, checkpoint_dir=str(tmp_path))
+    run_algorithm(alg, GENS, runs=3, seed=1, chunk=5, checkpoint_dir=str(tmp_path))
     with pytest.raises(ValueError, match="other settings"):
-        run_algorithm(alg, GENS, runs=2, seed=2, chunk=6, checkpoint_dir=str(tmp_path), resume=True)
+        run_algorithm(alg, GENS, runs=3, seed=2, chunk=5, checkpoint_dir=str(tmp_path), resume=True)
 
 
 def test_bad_sizes_are_clear_errors(alg):

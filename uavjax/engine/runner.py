@@ -15,6 +15,7 @@ the unsharded sweep.
 
 from __future__ import annotations
 
+import concurrent.futures
 import contextlib
 import dataclasses
 import hashlib
@@ -141,25 +142,28 @@ def _mesh_for(runs: int):
     return Mesh(np.array(devices), ("runs",)), padded
 
 
-#: Compiled sweeps kept in this process, keyed by configuration (see `_executable_key`).
+#: Compiled sweeps kept in this process, keyed by configuration (see `_executable_key`); each
+#: entry also holds the algorithm it was compiled for.
 _EXECUTABLES: dict = {}
 _MAX_EXECUTABLES = 16
 
 
-def _executable_key(problem, settings, chunk, hv_ref, progress, runs, padded, leaves):
-    """A key under which a compiled sweep can be reused, or ``None``.
+def _executable_key(algorithm, problem, settings, chunk, hv_ref, progress, runs, padded, leaves):
+    """A key under which a compiled sweep can be reused.
 
-    Only problems that declare a ``cache_key`` (their code is fixed by it, their data is an
-    argument) are cached; the seed is data too (the keys), so it is left out.
+    A problem that declares a ``cache_key`` fixes its code by it (its data is an argument), so
+    every algorithm of that name built on such a problem shares the compiled sweep. Otherwise
+    only the same algorithm object (the same functions) reuses it: the key then holds its
+    ``id``, and :func:`_compiled` checks that the entry was made for that very object. The seed
+    is data too (the keys), so it is left out.
     """
     pkey = getattr(problem, "cache_key", None) if problem is not None else None
-    if pkey is None:
-        return None
+    owner = ("problem", pkey) if pkey is not None else ("algorithm", id(algorithm))
     # The seed enters as keys, the problem's name and data as arguments: none changes the program.
     config = {k: v for k, v in settings.items() if k not in ("seed", "problem", "data_fingerprint")}
     ref = None if hv_ref is None else tuple(np.asarray(hv_ref).tolist())
     shapes = None if leaves is None else tuple((np.shape(a), str(jnp.asarray(a).dtype)) for a in leaves)
-    return (pkey, _fingerprint(config), chunk, ref, progress is not None, runs, padded,
+    return (owner, _fingerprint(config), chunk, ref, progress is not None, runs, padded,
             len(jax.local_devices()), shapes)
 
 
@@ -225,32 +229,38 @@ def _report(listener, t, generations: int) -> None:
 
 
 def _compile(init_fn, advance_fn, init_keys, keys, leaves, mesh):
-    state_shape = jax.eval_shape(init_fn, init_keys, leaves)
+    """Lower ``init`` and ``advance``, then compile them side by side: XLA compiles one
+    program on one thread (and releases the GIL), so on two or more cores the small ``init``
+    costs no time beside the large ``advance``."""
+    run_sharding = None if mesh is None else NamedSharding(mesh, PartitionSpec("runs"))
     if mesh is not None:  # every leaf of the state and the history is split along the runs
-        run_sharding = NamedSharding(mesh, PartitionSpec("runs"))
-        state_shape = jax.tree_util.tree_map(
-            lambda a: jax.ShapeDtypeStruct(a.shape, a.dtype, sharding=run_sharding), state_shape)
         init_j = jax.jit(init_fn, out_shardings=run_sharding)
         advance_j = jax.jit(advance_fn, out_shardings=(run_sharding, run_sharding))
     else:
         init_j = jax.jit(init_fn)
         advance_j = jax.jit(advance_fn)
-    init_c = init_j.lower(init_keys, leaves).compile()
-    advance_c = advance_j.lower(state_shape, jnp.int32(0), keys, leaves, jnp.int32(0)).compile()
-    return init_c, advance_c, state_shape
+    init_l = init_j.lower(init_keys, leaves)
+    # The state's shapes come from the lowered init (no second trace of it).
+    state_shape = jax.tree_util.tree_map(
+        lambda a: jax.ShapeDtypeStruct(a.shape, a.dtype, sharding=run_sharding), init_l.out_info)
+    advance_l = advance_j.lower(state_shape, jnp.int32(0), keys, leaves, jnp.int32(0))
+    with concurrent.futures.ThreadPoolExecutor(max_workers=1) as pool:
+        init_c = pool.submit(init_l.compile)
+        advance_c = advance_l.compile()
+        return init_c.result(), advance_c, state_shape
 
 
-def _compiled(cache_key, compile_args: tuple, functions: Callable[[], tuple]):
+def _compiled(algorithm, cache_key, compile_args: tuple, functions: Callable[[], tuple]):
     """The compiled ``(init, advance, state_shape)``: from this process's cache when
-    ``cache_key`` is there, else compiled (and kept when ``cache_key`` is not ``None``)."""
-    cached = _EXECUTABLES.get(cache_key) if cache_key is not None else None
-    if cached is not None:
-        return cached
+    ``cache_key`` is there (made for this algorithm object where the key names one), else
+    compiled and kept."""
+    entry = _EXECUTABLES.get(cache_key)
+    if entry is not None and (cache_key[0][0] == "problem" or entry[0] is algorithm):
+        return entry[1]
     compiled = _compile(*functions(), *compile_args)
-    if cache_key is not None:
-        if len(_EXECUTABLES) >= _MAX_EXECUTABLES:
-            _EXECUTABLES.pop(next(iter(_EXECUTABLES)))
-        _EXECUTABLES[cache_key] = compiled
+    if len(_EXECUTABLES) >= _MAX_EXECUTABLES and cache_key not in _EXECUTABLES:
+        _EXECUTABLES.pop(next(iter(_EXECUTABLES)))
+    _EXECUTABLES[cache_key] = (algorithm, compiled)
     return compiled
 
 
@@ -397,8 +407,9 @@ def run_algorithm(
                   settings, shard)
     t_compile = time.perf_counter()
     init_c, advance_c, state_shape = _compiled(
-        _executable_key(problem, sweep.settings, sweep.chunk, sweep.hv_ref, progress, runs,
-                        sweep.padded, sweep.leaves),
+        algorithm,
+        _executable_key(algorithm, problem, sweep.settings, sweep.chunk, sweep.hv_ref, progress,
+                        runs, sweep.padded, sweep.leaves),
         (sweep.init_keys, sweep.keys, sweep.leaves, sweep.mesh),
         lambda: _sweep_functions(algorithm, generations, sweep.chunk, sweep.hv_ref,
                                  sweep.data_def, progress is not None))
