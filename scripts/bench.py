@@ -396,9 +396,12 @@ def worker_compile(runs: int, gens: int) -> None:
 def _hlo_ops(compiled) -> dict:
     """Instruction, while-loop, sort and fusion counts of a compiled program's optimised HLO."""
     text = compiled.as_text()
+    opcodes = re.findall(r"^\s+\S+ = \S+ (\w[\w-]*)\(", text, flags=re.M)
+    top = sorted(set(opcodes), key=opcodes.count, reverse=True)[:4]
     return {"ops": len(re.findall(r"^\s+\S+ = ", text, flags=re.M)),
             "while": text.count(" while("), "sort": text.count(" sort("),
-            "fusion": text.count(" fusion(")}
+            "fusion": text.count(" fusion("),
+            "top": ", ".join(f"{op} {opcodes.count(op)}" for op in top)}
 
 
 def _lower_compile(fn, *args) -> dict:
@@ -464,7 +467,7 @@ def print_breakdown(rec: dict) -> None:
     for name, r in rows:
         print(f"{name:22s} lower {r['lower_s']:6.2f} s  XLA {r['compile_s']:6.2f} s  "
               f"ops {r['ops']:6d}  while {r['while']:3d}  sort {r['sort']:2d}  "
-              f"fusion {r['fusion']:4d}")
+              f"fusion {r['fusion']:4d}  ({r['top']})")
 
 
 def _vmhwm_mb(pid: int) -> float | None:

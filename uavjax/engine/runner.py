@@ -401,7 +401,9 @@ def run_algorithm(
       settings: configuration recorded in the result (and checked on resume).
       shard: shard the run axis over the devices when more than one is present.
       problem: the problem the algorithm was built on; if it declares a ``cache_key``, the
-        compiled sweep is kept and reused by calls that differ only in data and seed.
+        compiled sweep is kept and reused by calls that differ only in data and seed, whichever
+        algorithm object of that name they pass (without one, only calls with this same
+        ``algorithm`` object reuse it).
     """
     sweep = _plan(algorithm, generations, runs, seed, keys, data, hv_ref, chunk, checkpoint_dir,
                   settings, shard)
