@@ -15,7 +15,6 @@ the unsharded sweep.
 
 from __future__ import annotations
 
-import concurrent.futures
 import contextlib
 import dataclasses
 import hashlib
@@ -229,9 +228,8 @@ def _report(listener, t, generations: int) -> None:
 
 
 def _compile(init_fn, advance_fn, init_keys, keys, leaves, mesh):
-    """Lower ``init`` and ``advance``, then compile them side by side: XLA compiles one
-    program on one thread (and releases the GIL), so on two or more cores the small ``init``
-    costs no time beside the large ``advance``."""
+    """Lower and compile ``init`` and ``advance`` (the state's shapes taken from the lowered
+    ``init``, so that it is traced once)."""
     run_sharding = None if mesh is None else NamedSharding(mesh, PartitionSpec("runs"))
     if mesh is not None:  # every leaf of the state and the history is split along the runs
         init_j = jax.jit(init_fn, out_shardings=run_sharding)
@@ -244,10 +242,7 @@ def _compile(init_fn, advance_fn, init_keys, keys, leaves, mesh):
     state_shape = jax.tree_util.tree_map(
         lambda a: jax.ShapeDtypeStruct(a.shape, a.dtype, sharding=run_sharding), init_l.out_info)
     advance_l = advance_j.lower(state_shape, jnp.int32(0), keys, leaves, jnp.int32(0))
-    with concurrent.futures.ThreadPoolExecutor(max_workers=1) as pool:
-        init_c = pool.submit(init_l.compile)
-        advance_c = advance_l.compile()
-        return init_c.result(), advance_c, state_shape
+    return init_l.compile(), advance_l.compile(), state_shape
 
 
 def _compiled(algorithm, cache_key, compile_args: tuple, functions: Callable[[], tuple]):
