@@ -23,7 +23,7 @@ import json
 import os
 import time
 from collections.abc import Callable
-from typing import Any
+from typing import Any, NamedTuple
 
 import jax
 import jax.numpy as jnp
@@ -141,25 +141,28 @@ def _mesh_for(runs: int):
     return Mesh(np.array(devices), ("runs",)), padded
 
 
-#: Compiled sweeps kept in this process, keyed by configuration (see `_executable_key`).
+#: Compiled sweeps kept in this process, keyed by configuration (see `_executable_key`); each
+#: entry also holds the algorithm it was compiled for.
 _EXECUTABLES: dict = {}
 _MAX_EXECUTABLES = 16
 
 
-def _executable_key(problem, settings, chunk, hv_ref, progress, runs, padded, leaves):
-    """A key under which a compiled sweep can be reused, or ``None``.
+def _executable_key(algorithm, problem, settings, chunk, hv_ref, progress, runs, padded, leaves):
+    """A key under which a compiled sweep can be reused.
 
-    Only problems that declare a ``cache_key`` (their code is fixed by it, their data is an
-    argument) are cached; the seed is data too (the keys), so it is left out.
+    A problem that declares a ``cache_key`` fixes its code by it (its data is an argument), so
+    every algorithm of that name built on such a problem shares the compiled sweep. Otherwise
+    only the same algorithm object (the same functions) reuses it: the key then holds its
+    ``id``, and :func:`_compiled` checks that the entry was made for that very object. The seed
+    is data too (the keys), so it is left out.
     """
     pkey = getattr(problem, "cache_key", None) if problem is not None else None
-    if pkey is None:
-        return None
+    owner = ("problem", pkey) if pkey is not None else ("algorithm", id(algorithm))
     # The seed enters as keys, the problem's name and data as arguments: none changes the program.
     config = {k: v for k, v in settings.items() if k not in ("seed", "problem", "data_fingerprint")}
     ref = None if hv_ref is None else tuple(np.asarray(hv_ref).tolist())
     shapes = None if leaves is None else tuple((np.shape(a), str(jnp.asarray(a).dtype)) for a in leaves)
-    return (pkey, _fingerprint(config), chunk, ref, progress is not None, runs, padded,
+    return (owner, _fingerprint(config), chunk, ref, progress is not None, runs, padded,
             len(jax.local_devices()), shapes)
 
 
@@ -225,32 +228,34 @@ def _report(listener, t, generations: int) -> None:
 
 
 def _compile(init_fn, advance_fn, init_keys, keys, leaves, mesh):
-    state_shape = jax.eval_shape(init_fn, init_keys, leaves)
+    """Lower and compile ``init`` and ``advance`` (the state's shapes taken from the lowered
+    ``init``, so that it is traced once)."""
+    run_sharding = None if mesh is None else NamedSharding(mesh, PartitionSpec("runs"))
     if mesh is not None:  # every leaf of the state and the history is split along the runs
-        run_sharding = NamedSharding(mesh, PartitionSpec("runs"))
-        state_shape = jax.tree_util.tree_map(
-            lambda a: jax.ShapeDtypeStruct(a.shape, a.dtype, sharding=run_sharding), state_shape)
         init_j = jax.jit(init_fn, out_shardings=run_sharding)
         advance_j = jax.jit(advance_fn, out_shardings=(run_sharding, run_sharding))
     else:
         init_j = jax.jit(init_fn)
         advance_j = jax.jit(advance_fn)
-    init_c = init_j.lower(init_keys, leaves).compile()
-    advance_c = advance_j.lower(state_shape, jnp.int32(0), keys, leaves, jnp.int32(0)).compile()
-    return init_c, advance_c, state_shape
+    init_l = init_j.lower(init_keys, leaves)
+    # The state's shapes come from the lowered init (no second trace of it).
+    state_shape = jax.tree_util.tree_map(
+        lambda a: jax.ShapeDtypeStruct(a.shape, a.dtype, sharding=run_sharding), init_l.out_info)
+    advance_l = advance_j.lower(state_shape, jnp.int32(0), keys, leaves, jnp.int32(0))
+    return init_l.compile(), advance_l.compile(), state_shape
 
 
-def _compiled(cache_key, compile_args: tuple, functions: Callable[[], tuple]):
+def _compiled(algorithm, cache_key, compile_args: tuple, functions: Callable[[], tuple]):
     """The compiled ``(init, advance, state_shape)``: from this process's cache when
-    ``cache_key`` is there, else compiled (and kept when ``cache_key`` is not ``None``)."""
-    cached = _EXECUTABLES.get(cache_key) if cache_key is not None else None
-    if cached is not None:
-        return cached
+    ``cache_key`` is there (made for this algorithm object where the key names one), else
+    compiled and kept."""
+    entry = _EXECUTABLES.get(cache_key)
+    if entry is not None and (cache_key[0][0] == "problem" or entry[0] is algorithm):
+        return entry[1]
     compiled = _compile(*functions(), *compile_args)
-    if cache_key is not None:
-        if len(_EXECUTABLES) >= _MAX_EXECUTABLES:
-            _EXECUTABLES.pop(next(iter(_EXECUTABLES)))
-        _EXECUTABLES[cache_key] = compiled
+    if len(_EXECUTABLES) >= _MAX_EXECUTABLES and cache_key not in _EXECUTABLES:
+        _EXECUTABLES.pop(next(iter(_EXECUTABLES)))
+    _EXECUTABLES[cache_key] = (algorithm, compiled)
     return compiled
 
 
@@ -316,6 +321,45 @@ def _result(algorithm: Algorithm, state, history: list[dict], runs: int, setting
     )
 
 
+class _Sweep(NamedTuple):
+    """A sweep's configuration, checked and laid out for the compiled loop."""
+
+    settings: dict  # recorded in the result, fingerprinted for checkpoints
+    chunk: int  # generations per compiled chunk
+    mesh: Any  # the devices the run axis is sharded over, or None
+    padded: int  # runs padded to a multiple of the device count
+    keys: jax.Array  # (padded, 2) per-run keys
+    init_keys: jax.Array  # (padded, 2) keys of ``init``
+    hv_ref: np.ndarray | None
+    leaves: list | None  # the problem's data as a list of leaves
+    data_def: Any  # their tree structure
+    ckpt: _Checkpoint | None
+
+
+def _plan(algorithm: Algorithm, generations: int, runs: int, seed: int, keys, data, hv_ref,
+          chunk: int | None, checkpoint_dir: str | None, settings: dict | None,
+          shard: bool) -> _Sweep:
+    """Check the sizes and lay the sweep out: chunk length, mesh, keys and data leaves."""
+    for label, value in (("generations", generations), ("runs", runs)):
+        if value < 1:
+            raise ValueError(f"{label} must be >= 1, got {value}")
+    settings = dict(settings or {})
+    settings.update(algorithm=algorithm.name, runs=runs, seed=seed, generations=generations)
+    chunk = (50 if checkpoint_dir else generations) if chunk is None else chunk
+    chunk = max(1, min(int(chunk), generations))
+    mesh, padded = _mesh_for(runs) if shard else (None, runs)
+    keys, init_keys = _sweep_keys(keys, seed, runs, padded, mesh)
+    # The data enters as its list of leaves: a compiled sweep then also accepts the data of
+    # another problem of the same structure whose static labels (a scenario's name) differ.
+    raw = algorithm.data if data is None else data
+    leaves, data_def = (None, None) if raw is None else jax.tree_util.tree_flatten(raw)
+    # The chunk length is left out of the fingerprint: results do not depend on it.
+    ckpt = _Checkpoint(checkpoint_dir, _fingerprint(settings)) if checkpoint_dir else None
+    return _Sweep(settings, chunk, mesh, padded, keys, init_keys,
+                  None if hv_ref is None else np.asarray(hv_ref, np.float32), leaves, data_def,
+                  ckpt)
+
+
 def run_algorithm(
     algorithm: Algorithm,
     generations: int,
@@ -352,37 +396,26 @@ def run_algorithm(
       settings: configuration recorded in the result (and checked on resume).
       shard: shard the run axis over the devices when more than one is present.
       problem: the problem the algorithm was built on; if it declares a ``cache_key``, the
-        compiled sweep is kept and reused by calls that differ only in data and seed.
+        compiled sweep is kept and reused by calls that differ only in data and seed, whichever
+        algorithm object of that name they pass (without one, only calls with this same
+        ``algorithm`` object reuse it).
     """
-    for label, value in (("generations", generations), ("runs", runs)):
-        if value < 1:
-            raise ValueError(f"{label} must be >= 1, got {value}")
-    settings = dict(settings or {})
-    settings.update(algorithm=algorithm.name, runs=runs, seed=seed, generations=generations)
-    chunk = (50 if checkpoint_dir else generations) if chunk is None else chunk
-    chunk = max(1, min(int(chunk), generations))
-    mesh, padded = _mesh_for(runs) if shard else (None, runs)
-    keys, init_keys = _sweep_keys(keys, seed, runs, padded, mesh)
-    hv_ref_np = None if hv_ref is None else np.asarray(hv_ref, np.float32)
-    # The data enters as its list of leaves: a compiled sweep then also accepts the data of
-    # another problem of the same structure whose static labels (a scenario's name) differ.
-    raw = algorithm.data if data is None else data
-    leaves, data_def = (None, None) if raw is None else jax.tree_util.tree_flatten(raw)
-    # The chunk length is left out of the fingerprint: results do not depend on it.
-    ckpt = _Checkpoint(checkpoint_dir, _fingerprint(settings)) if checkpoint_dir else None
-
+    sweep = _plan(algorithm, generations, runs, seed, keys, data, hv_ref, chunk, checkpoint_dir,
+                  settings, shard)
     t_compile = time.perf_counter()
     init_c, advance_c, state_shape = _compiled(
-        _executable_key(problem, settings, chunk, hv_ref_np, progress, runs, padded, leaves),
-        (init_keys, keys, leaves, mesh),
-        lambda: _sweep_functions(algorithm, generations, chunk, hv_ref_np, data_def,
-                                 progress is not None))
+        algorithm,
+        _executable_key(algorithm, problem, sweep.settings, sweep.chunk, sweep.hv_ref, progress,
+                        runs, sweep.padded, sweep.leaves),
+        (sweep.init_keys, sweep.keys, sweep.leaves, sweep.mesh),
+        lambda: _sweep_functions(algorithm, generations, sweep.chunk, sweep.hv_ref,
+                                 sweep.data_def, progress is not None))
     compile_time = time.perf_counter() - t_compile
 
     t_run = time.perf_counter()
     with _listening(progress) as listener:
-        t0, state, history = _start(ckpt, resume, init_c, init_keys, leaves, state_shape, mesh,
-                                    progress, generations)
-        state, history = _advance_all(advance_c, state, t0, generations, chunk, keys, leaves,
-                                      listener, ckpt, history)
-        return _result(algorithm, state, history, runs, settings, compile_time, t_run)
+        t0, state, history = _start(sweep.ckpt, resume, init_c, sweep.init_keys, sweep.leaves,
+                                    state_shape, sweep.mesh, progress, generations)
+        state, history = _advance_all(advance_c, state, t0, generations, sweep.chunk,
+                                      sweep.keys, sweep.leaves, listener, sweep.ckpt, history)
+        return _result(algorithm, state, history, runs, sweep.settings, compile_time, t_run)
