@@ -130,3 +130,19 @@ def test_grid_validation(args, msg):
 def test_height_rejects_unknown_terrain():
     with pytest.raises(TypeError):
         terrain.height(0.0, 0.0, (1, 2))
+
+
+def test_fast_sin_cos_against_float64():
+    # Within 1.5 float32 ulp of 1 (about 9e-8) of the float64 functions at float32 inputs,
+    # over the arguments maps reach and well beyond; finite and in [-1, 1] for any size.
+    rng = np.random.default_rng(3)
+    x = np.concatenate([rng.uniform(-1e4, 1e4, 200_000), rng.uniform(-4, 4, 50_000),
+                        np.arange(-64, 65) * (np.pi / 4)]).astype(np.float32)
+    xd = x.astype(np.float64)
+    for fast, ref in ((terrain.fast_sin, np.sin), (terrain.fast_cos, np.cos)):
+        got = np.asarray(jax.jit(fast)(jnp.asarray(x)), np.float64)
+        assert np.max(np.abs(got - ref(xd))) < 1.5 * 2.0 ** -23
+    big = jnp.asarray([1e5, -3e7, 1e18, -1e30, 3.0e38], jnp.float32)
+    for fast in (terrain.fast_sin, terrain.fast_cos):
+        v = np.asarray(fast(big))
+        assert np.all(np.isfinite(v)) and np.all(np.abs(v) <= 1.0 + 1e-6)

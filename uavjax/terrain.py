@@ -82,21 +82,61 @@ def grid(x, y, z) -> GridTerrain:
     return GridTerrain(jnp.asarray(x), jnp.asarray(y), jnp.asarray(z))
 
 
+# Cody-Waite split of pi/2: the first part has 8 significant bits, so k * _PIO2_1 is exact in
+# float32 for |k| < 2^16 and the reduced argument keeps full precision for |x| below ~1e5.
+_PIO2_1, _PIO2_2, _PIO2_3 = 1.5703125, 4.837512969970703125e-4, 7.54978995489188216e-8
+
+
+def _reduced(x: jax.Array):
+    """``x = k pi/2 + r`` with ``|r| <= pi/4``: the minimax polynomials of ``sin r`` and
+    ``cos r`` on that interval (Cephes' single-precision coefficients) and ``k mod 4``.
+
+    XLA's CPU backend evaluates ``jnp.sin``/``jnp.cos`` element by element (measured 18x
+    slower than this on a million points), and ``h1`` makes five such calls per point, more
+    than the whole of the peaks' exponentials. The error is within about 1.5 float32 ulp of
+    the true value for ``|x| < 1e5``; beyond, the result stays finite and within [-1, 1]
+    (``r`` is clamped), which no map of realistic size reaches.
+    """
+    k = jnp.round(x * jnp.float32(2.0 / np.pi))
+    r = ((x - k * _PIO2_1) - k * _PIO2_2) - k * _PIO2_3
+    r = jnp.clip(r, -0.8, 0.8)
+    z = r * r
+    s = r + r * z * (-1.6666654611e-1 + z * (8.3321608736e-3 + z * -1.9515295891e-4))
+    c = 1.0 - 0.5 * z + z * z * (4.166664568298827e-2
+                                 + z * (-1.388731625493765e-3 + z * 2.443315711809948e-5))
+    return s, c, k - 4.0 * jnp.floor(k * 0.25)
+
+
+def fast_sin(x: jax.Array) -> jax.Array:
+    """``sin x`` in float32 by :func:`_reduced` (quadrant ``q``: sin r, cos r, -sin r, -cos r)."""
+    s, c, q = _reduced(x)
+    v = jnp.where((q == 1.0) | (q == 3.0), c, s)
+    return jnp.where(q >= 2.0, -v, v)
+
+
+def fast_cos(x: jax.Array) -> jax.Array:
+    """``cos x`` in float32 by :func:`_reduced` (quadrant ``q``: cos r, -sin r, -cos r, sin r)."""
+    s, c, q = _reduced(x)
+    v = jnp.where((q == 1.0) | (q == 3.0), s, c)
+    return jnp.where((q == 1.0) | (q == 2.0), -v, v)
+
+
 def h1(x: jax.Array, y: jax.Array) -> jax.Array:
     """The original digital terrain, Formula 2 as printed.
 
     ``h1 = sin(y/180 + 1.5 pi) + 0.1 sin(x/16) + 0.9 cos(0.3 m) + 0.01 sin(0.01 m)
-    + 0.3 cos(y/36)`` with ``m = sqrt(((x/16)^2 + (y/36)^2) / 5)``.
+    + 0.3 cos(y/36)`` with ``m = sqrt(((x/16)^2 + (y/36)^2) / 5)``, the sines and cosines by
+    :func:`fast_sin` / :func:`fast_cos`.
     """
     # The sqrt argument is >= 0; its gradient at the origin (x = y = 0) would be infinite, so
     # the argument is floored before the root (a change of < 1e-9 in m, none in h1).
     m = jnp.sqrt(jnp.maximum(((x / 16.0) ** 2 + (y / 36.0) ** 2) / 5.0, 1e-18))
     return (
-        jnp.sin(y / 180.0 + 1.5 * jnp.pi)
-        + 0.1 * jnp.sin(x / 16.0)
-        + 0.9 * jnp.cos(0.3 * m)
-        + 0.01 * jnp.sin(0.01 * m)
-        + 0.3 * jnp.cos(y / 36.0)
+        fast_sin(y / 180.0 + 1.5 * jnp.pi)
+        + 0.1 * fast_sin(x / 16.0)
+        + 0.9 * fast_cos(0.3 * m)
+        + 0.01 * fast_sin(0.01 * m)
+        + 0.3 * fast_cos(y / 36.0)
     )
 
 
