@@ -152,7 +152,8 @@ def test_registry_is_one_table_whatever_is_imported_first():
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
     assert out.stdout.strip().split(",") == sorted(
         ["nsga2", "nsga3", "ansga3", "ansga3-pps-generic", "pps", "cmoea-ms", "ansga3-pps",
-         "ansga3-pm", "nsga2-pm", "ms-pm", "ansga3-pps-de", "ansga3-pps-knee"])
+         "ansga3-pm", "nsga2-pm", "ms-pm", "ansga3-pps-de", "ansga3-pps-knee",
+         "ansga3-pps-de-pm", "ansga3-pps-knee-pm", "ansga3-pps-de-vec", "ansga3-pps-knee-vec"])
 
 
 def test_registry_unknown_name():
