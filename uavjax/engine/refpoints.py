@@ -118,7 +118,7 @@ def normalise(F: jax.Array, mask: jax.Array, ideal: jax.Array) -> jax.Array:
     ``ASF_i(t) = max_j t_j / w_ij`` with ``w = I + 1e-6``. The hyperplane through the ``M``
     extreme points, ``E b = 1``, has intercepts ``a = 1 / b``. If the system is singular or the
     intercepts are non-finite, ``<= 1e-6`` or fail the residual check (PlatEMO falls back only
-    on NaN; pymoo also on tiny/negative ones, which we follow as the contract asks), the
+    on NaN; pymoo also on tiny/negative ones, which we follow: a tiny intercept would blow one objective up), the
     intercepts fall back to ``max T`` over masked rows per objective. A zero intercept is
     replaced by 1 so no division by zero occurs. Returns ``T / a`` for every row (rows outside
     ``mask`` are normalised with the same ``a`` but do not influence it).
