@@ -27,7 +27,10 @@ def _cache_dir() -> str:
     if chosen == "fresh":
         return tempfile.mkdtemp(prefix="uavjax-xla-")
     path = chosen or os.path.join(os.path.expanduser("~"), ".cache", "uavjax", "test-xla")
-    os.makedirs(path, exist_ok=True)
+    try:
+        os.makedirs(path, exist_ok=True)
+    except OSError:  # a read-only home: a cold cache for this run rather than no suite
+        return tempfile.mkdtemp(prefix="uavjax-xla-")
     return path
 
 
