@@ -165,7 +165,7 @@ def _measure_case(test, spec, probs, refs, rand, initial):
 
 
 def main() -> int:
-    from uavjax.run import git_commit, machine, versions
+    from uavjax.provenance import git_commit, machine, versions
 
     t0 = time.perf_counter()
     probs = _problems()
