@@ -20,6 +20,8 @@ import subprocess
 import sys
 import tempfile
 
+from baseline_tree import export_package
+
 HERE = os.path.dirname(os.path.abspath(__file__))
 ROOT = os.path.dirname(HERE)
 
@@ -80,12 +82,7 @@ def main() -> None:
     dirty = bool(subprocess.run(["git", "status", "--porcelain", "uavjax"], cwd=ROOT,
                                 capture_output=True, text=True).stdout.strip())
     with tempfile.TemporaryDirectory() as tmp:
-        archive = subprocess.run(["git", "archive", args.baseline, "uavjax"], cwd=ROOT,
-                                 capture_output=True)
-        if archive.returncode != 0:
-            sys.exit(f"check_distribution: cannot export commit {args.baseline!r}: "
-                     f"{archive.stderr.decode().strip()}")
-        subprocess.run(["tar", "-x", "-C", tmp], input=archive.stdout, check=True)
+        export_package(args.baseline, tmp, ROOT, "check_distribution")
         base = _run(tmp, args, seed=args.seed + 1)
     new = _run(ROOT, args, seed=args.seed + 2)
     rec = {"baseline": args.baseline, "candidate": head, "candidate_dirty": dirty,

@@ -14,12 +14,12 @@ from __future__ import annotations
 
 import argparse
 import statistics
-import subprocess
 import sys
 import tempfile
 import time
 
 import jax
+from baseline_tree import export_package
 
 ROOT = __file__.rsplit("/scripts/", 1)[0]
 
@@ -67,12 +67,7 @@ def main() -> None:
     print(f"jax {jax.__version__}, jaxlib {jax.lib.__version__}, {jax.devices()[0]}")
     versions = {}
     with tempfile.TemporaryDirectory() as tmp:
-        archive = subprocess.run(["git", "archive", args.baseline, "uavjax"], cwd=ROOT,
-                                 capture_output=True)
-        if archive.returncode != 0:
-            sys.exit(f"compare_step: cannot export commit {args.baseline!r}: "
-                     f"{archive.stderr.decode().strip()}")
-        subprocess.run(["tar", "-x", "-C", tmp], input=archive.stdout, check=True)
+        export_package(args.baseline, tmp, ROOT, "compare_step")
         for name, path in (("baseline", tmp), ("working tree", ROOT)):
             versions[name] = load(path, args.scenario, args.algorithm, args.runs, args.warm)
             print(f"{name}: {versions[name][0]}")
