@@ -11,11 +11,12 @@ What it measures (one process, compile time always apart from run time):
    directions, population 100) and NSGA-II (population 100) on the scenario-3 model written in
    vectorised NumPy (``scripts/numpy_model.py``, checked equal to the JAX kernel by
    ``tests/test_numpy_model.py``), run after run as pymoo users run them, against uavjax's
-   ``ansga3-pps``, ``nsga3`` and ``nsga2`` with all runs in one vmapped call. The pymoo runs
+   ``ansga3-pps``, ``nsga3`` and ``nsga2`` with all runs in one vmapped call, on the same
+   paper model; ``ansga3-pps`` also on the certified ("safe") model the CLI plans on. The pymoo runs
    and the uavjax sweeps are interleaved in rounds; medians over the rounds are reported, in
    seconds per run-generation (``wall / (runs x generations)``).
 2. **Against the evaluation floor.** ``uavjax.problem.evaluate`` alone (the optimiser's own
-   ``vmap(vmap(UAVProblem.evaluate))``) on as many paths as the sweep's offspring
+   ``vmap(vmap(UAVProblem.evaluate))``), for each constraint model, on as many paths as the sweep's offspring
    (runs x population x generations), in a ``lax.scan`` of one (runs, population) batch per
    step (the inputs shift every step, so nothing is hoisted out of the loop), and as a
    Python loop of jitted calls; the faster of the two is the floor.
@@ -56,6 +57,13 @@ sys.path.insert(0, HERE)
 
 SCENARIO = "scenario3"
 POP = 100
+# The constraint models a sweep is timed on. pymoo's NumPy model (``scripts/numpy_model.py``)
+# is the paper's, so the comparison with pymoo runs uavjax on the paper model too; the CLI and
+# ``uavjax.optimize`` plan on the certified ("safe") model by default, so that is timed as
+# well. Each sweep is divided by the evaluation floor of its own model.
+MODELS = ("paper", "safe")
+# The model of the scaling curves and the compile processes: the one users run.
+USER_MODEL = "safe"
 
 
 # ----------------------------------------------------------------------------- machine
@@ -152,7 +160,8 @@ def hv_of(F, cv):
     return np.asarray(f(jnp.asarray(F, jnp.float32), jnp.asarray(cv, jnp.float32)))
 
 
-def time_uavjax(algorithm: str, runs: int, gens: int, seed: int, hv_on: bool) -> dict:
+def time_uavjax(algorithm: str, runs: int, gens: int, seed: int, hv_on: bool,
+                model: str) -> dict:
     import numpy as np
 
     import uavjax
@@ -160,11 +169,11 @@ def time_uavjax(algorithm: str, runs: int, gens: int, seed: int, hv_on: bool) ->
     kw = {} if hv_on else {"hv_ref": None}
     t0 = time.perf_counter()
     r = uavjax.optimize(SCENARIO, algorithm, pop_size=POP, generations=gens, runs=runs,
-                        seed=seed, **kw)
+                        seed=seed, constraint_model=model, **kw)
     wall = time.perf_counter() - t0
     hv = hv_of(r.objectives, r.cv)
     return {
-        "impl": "uavjax", "algorithm": algorithm, "hv_record": hv_on, "runs": runs,
+        "impl": "uavjax", "algorithm": algorithm, "hv_record": hv_on, "model": model, "runs": runs,
         "generations": gens, "seed": seed, "compile_s": r.compile_time, "run_s": r.run_time,
         "wall_s": wall, "s_per_run_gen": r.run_time / (runs * gens),
         "final_feasible_frac": float(np.mean(r.cv <= 0)),
@@ -203,7 +212,7 @@ def time_pymoo(algorithm: str, runs: int, gens: int, seed: int) -> dict:
         n_eval += res.algorithm.evaluator.n_eval
     total = sum(walls)
     return {
-        "impl": "pymoo", "algorithm": algorithm, "runs": runs, "generations": gens,
+        "impl": "pymoo", "algorithm": algorithm, "model": "paper", "runs": runs, "generations": gens,
         "seed": seed, "compile_s": 0.0, "run_s": total, "wall_s": total,
         "run_walls_s": walls, "s_per_run_gen": total / (runs * gens), "n_eval": n_eval,
         "final_feasible_frac": float(np.mean(feas)), "final_hv_median": float(np.median(hvs)),
@@ -226,8 +235,10 @@ def batched_evaluate(prob):
     return ev
 
 
-def eval_floor(runs: int, gens: int, seed: int = 0, loop: bool = True) -> dict:
-    """``evaluate`` alone on ``runs x POP x gens`` paths: scan and loop of jitted calls."""
+def eval_floor(runs: int, gens: int, seed: int = 0, loop: bool = True,
+               model: str = USER_MODEL) -> dict:
+    """``evaluate`` alone on ``runs x POP x gens`` paths of ``model``: scan and loop of jitted
+    calls."""
     import jax
     import jax.numpy as jnp
     import numpy as np
@@ -235,7 +246,7 @@ def eval_floor(runs: int, gens: int, seed: int = 0, loop: bool = True) -> dict:
     from uavjax import scenarios
     from uavjax.algorithms.uav import UAVProblem
 
-    prob = UAVProblem(scenarios.get(SCENARIO))
+    prob = UAVProblem(scenarios.get(SCENARIO, constraint_model=model))
     ev = batched_evaluate(prob)
     data = prob.data
     lo, hi = np.asarray(prob.lower), np.asarray(prob.upper)
@@ -261,7 +272,7 @@ def eval_floor(runs: int, gens: int, seed: int = 0, loop: bool = True) -> dict:
     scan_s = time.perf_counter() - t0
 
     if not loop:
-        return {"paths": runs * POP * gens, "batch": [runs, POP], "steps": gens,
+        return {"model": model, "paths": runs * POP * gens, "batch": [runs, POP], "steps": gens,
                 "scan_compile_s": scan_compile, "scan_s": scan_s, "loop_s": None,
                 "floor_s": scan_s, "loadavg": loadavg()}
     one = jax.jit(ev)
@@ -274,7 +285,7 @@ def eval_floor(runs: int, gens: int, seed: int = 0, loop: bool = True) -> dict:
         outs = one(xs[t % 2], data)
     jax.block_until_ready(outs)
     loop_s = time.perf_counter() - t0
-    return {"paths": runs * POP * gens, "batch": [runs, POP], "steps": gens,
+    return {"model": model, "paths": runs * POP * gens, "batch": [runs, POP], "steps": gens,
             "scan_compile_s": scan_compile, "scan_s": scan_s, "loop_s": loop_s,
             "floor_s": min(scan_s, loop_s), "loadavg": loadavg()}
 
@@ -296,7 +307,9 @@ def worker_scale(pop: int, runs: int, gens: int, cap: int) -> None:
     def emit(**kw):
         print(json.dumps(kw), flush=True)
 
-    prob = UAVProblem(scenarios.get(SCENARIO))
+    # The model ``uavjax.optimize`` below runs by default, so that the evaluation and sort
+    # columns are pieces of the generation beside them.
+    prob = UAVProblem(scenarios.get(SCENARIO, constraint_model=USER_MODEL))
     lo, hi = np.asarray(prob.lower), np.asarray(prob.upper)
     rng = np.random.default_rng(0)
     ev = jax.jit(batched_evaluate(prob))
@@ -372,7 +385,7 @@ def worker_scale(pop: int, runs: int, gens: int, cap: int) -> None:
     t_start = time.perf_counter()
     emit(event="start", t=t_start)
     r = uavjax.optimize(SCENARIO, "ansga3-pps", pop_size=pop, generations=gens, runs=runs,
-                        seed=0, hv_ref=None, progress=progress)
+                        seed=0, hv_ref=None, progress=progress, constraint_model=USER_MODEL)
     gaps = np.diff(stamps) if len(stamps) > 1 else np.array([])
     emit(event="done", compile_s=r.compile_time, run_s=r.run_time,
          s_per_gen=r.run_time / gens,
@@ -388,7 +401,8 @@ def worker_compile(runs: int, gens: int) -> None:
 
     uavjax.provenance.enable_compilation_cache()
     t_import = time.perf_counter() - t0
-    r = uavjax.optimize(SCENARIO, "ansga3-pps", pop_size=POP, generations=gens, runs=runs, seed=0)
+    r = uavjax.optimize(SCENARIO, "ansga3-pps", pop_size=POP, generations=gens, runs=runs, seed=0,
+                        constraint_model=USER_MODEL)
     print(json.dumps({"import_s": t_import, "compile_s": r.compile_time, "run_s": r.run_time,
                       "process_s": time.perf_counter() - t0}), flush=True)
 
@@ -593,29 +607,31 @@ def sweeps(cfg: dict, skip_pymoo: bool) -> tuple[list[dict], list[dict]]:
         others = rep < cfg["reps_others"]
         plan = []
         if not skip_pymoo:
-            plan.append(("pymoo", "nsga3", False))
-        plan.append(("uavjax", "ansga3-pps", False))
+            plan.append(("pymoo", "nsga3", False, "paper"))
+        plan += [("uavjax", "ansga3-pps", False, model) for model in MODELS]
         if others:
-            plan.append(("uavjax", "nsga3", False))
+            plan.append(("uavjax", "nsga3", False, "paper"))
             if not skip_pymoo:
-                plan.append(("pymoo", "nsga2", False))
-            plan.append(("uavjax", "nsga2", False))
-            plan.append(("uavjax", "ansga3-pps", True))
-        for impl, alg, hv in plan:
-            log(f"round {rep + 1}/{cfg['reps']}: {impl} {alg}{' (HV record on)' if hv else ''}")
+                plan.append(("pymoo", "nsga2", False, "paper"))
+            plan.append(("uavjax", "nsga2", False, "paper"))
+            plan.append(("uavjax", "ansga3-pps", True, USER_MODEL))
+        for impl, alg, hv, model in plan:
+            log(f"round {rep + 1}/{cfg['reps']}: {impl} {alg}, {model} model"
+                f"{' (HV record on)' if hv else ''}")
             if impl == "pymoo":
                 r = time_pymoo(alg, cfg["pymoo_runs"], cfg["pymoo_gens"], seed * 1000)
             else:
-                r = time_uavjax(alg, cfg["runs"], cfg["gens"], seed, hv)
+                r = time_uavjax(alg, cfg["runs"], cfg["gens"], seed, hv, model)
             r["round"] = rep
             rows.append(r)
             log(f"  -> {r['s_per_run_gen'] * 1e3:.3f} ms per run-generation "
                 f"(run {r['run_s']:.1f} s, compile {r['compile_s']:.1f} s)")
-        log(f"round {rep + 1}: evaluation floor")
-        fl = eval_floor(cfg["runs"], cfg["gens"], seed, loop=rep == 0)
-        fl["round"] = rep
-        floors.append(fl)
-        log(f"  -> scan {fl['scan_s']:.2f} s, loop {_f(fl['loop_s'], '.2f')} s")
+        for model in MODELS:
+            log(f"round {rep + 1}: evaluation floor, {model} model")
+            fl = eval_floor(cfg["runs"], cfg["gens"], seed, loop=rep == 0, model=model)
+            fl["round"] = rep
+            floors.append(fl)
+            log(f"  -> scan {fl['scan_s']:.2f} s, loop {_f(fl['loop_s'], '.2f')} s")
     return rows, floors
 
 
@@ -631,10 +647,11 @@ def summarise(rec: dict) -> dict:
     s: dict = {"sweeps": []}
     groups: dict = {}
     for r in rec.get("sweeps", []):
-        groups.setdefault((r["impl"], r["algorithm"], r.get("hv_record", False)), []).append(r)
-    for (impl, alg, hv), rs in groups.items():
+        key = (r["impl"], r["algorithm"], r.get("hv_record", False), r.get("model", USER_MODEL))
+        groups.setdefault(key, []).append(r)
+    for (impl, alg, hv, model), rs in groups.items():
         s["sweeps"].append({
-            "impl": impl, "algorithm": alg, "hv_record": hv, "reps": len(rs),
+            "impl": impl, "algorithm": alg, "hv_record": hv, "model": model, "reps": len(rs),
             "runs": rs[0]["runs"], "generations": rs[0]["generations"],
             "compile_s": [round(r["compile_s"], 2) for r in rs],
             "run_s_median": _median([r["run_s"] for r in rs]),
@@ -642,34 +659,40 @@ def summarise(rec: dict) -> dict:
             "final_feasible_frac": _median([r["final_feasible_frac"] for r in rs]),
             "final_hv_median": _median([r["final_hv_median"] for r in rs]),
         })
-    by = {(x["impl"], x["algorithm"], x["hv_record"]): x for x in s["sweeps"]}
-    ref = by.get(("pymoo", "nsga3", False))
+    by = {(x["impl"], x["algorithm"], x["hv_record"], x["model"]): x for x in s["sweeps"]}
+    ref = by.get(("pymoo", "nsga3", False, "paper"))
     if ref:
         for x in s["sweeps"]:
             x["speedup_vs_pymoo_nsga3"] = ref["s_per_run_gen_median"] / x["s_per_run_gen_median"]
-    ref2 = by.get(("pymoo", "nsga2", False))
+    ref2 = by.get(("pymoo", "nsga2", False, "paper"))
     if ref2:
         for x in s["sweeps"]:
             x["speedup_vs_pymoo_nsga2"] = ref2["s_per_run_gen_median"] / x["s_per_run_gen_median"]
-    fl = rec.get("floor", [])
-    if fl:
-        floor = {"paths": fl[0]["paths"], "scan_s_median": _median([f["scan_s"] for f in fl]),
+    s["floors"] = {}
+    for model in MODELS:
+        fl = [f for f in rec.get("floor", []) if f.get("model", USER_MODEL) == model]
+        if not fl:
+            continue
+        floor = {"model": model, "paths": fl[0]["paths"],
+                 "scan_s_median": _median([f["scan_s"] for f in fl]),
                  "loop_s_median": _median([f["loop_s"] for f in fl]), "reps": len(fl)}
         floor["floor_s"] = min(v for v in (floor["scan_s_median"], floor["loop_s_median"]) if v is not None)
-        s["floor"] = floor
-        for x in s["sweeps"]:
-            if x["impl"] == "uavjax":
-                x["overhead_vs_floor"] = x["run_s_median"] / floor["floor_s"]
-    main = by.get(("uavjax", "ansga3-pps", False))
+        s["floors"][model] = floor
+    for x in s["sweeps"]:
+        if x["impl"] == "uavjax" and x["model"] in s["floors"]:
+            x["overhead_vs_floor"] = x["run_s_median"] / s["floors"][x["model"]]["floor_s"]
     targets = {}
+    main = by.get(("uavjax", "ansga3-pps", False, "paper"))
     if main and ref:
         v = main["speedup_vs_pymoo_nsga3"]
-        targets["speedup >= 5x vs pymoo NSGA-III, per run-generation"] = {"value": round(v, 2),
-                                                                           "met": v >= 5}
-    if main and fl:
-        v = main["overhead_vs_floor"]
-        targets["30-run sweep <= 2.5x its evaluation floor"] = {"value": round(v, 2),
-                                                                 "met": v <= 2.5}
+        targets["speedup >= 5x vs pymoo NSGA-III, per run-generation (both on the paper model)"] = {
+            "value": round(v, 2), "met": v >= 5}
+    for model in MODELS:
+        x = by.get(("uavjax", "ansga3-pps", False, model))
+        if x and "overhead_vs_floor" in x:
+            v = x["overhead_vs_floor"]
+            targets[f"30-run sweep <= 2.5x its evaluation floor ({model} model)"] = {
+                "value": round(v, 2), "met": v <= 2.5}
     comp = [c for x in s["sweeps"] if x["impl"] == "uavjax" for c in x["compile_s"][:1]]
     sc = [r.get("compile_s") for r in rec.get("scaling", []) if r.get("compile_s") is not None]
     if comp or sc:
@@ -697,18 +720,21 @@ def markdown(rec: dict) -> str:
          f"- device: {m['device']} x{m['n_devices']}; CPU: {m['cpu']}, {m['nproc']} cores, {m['mem_total_gib']} GiB",
          f"- load average (1, 5, 15 min) at start {rec['loadavg_start']}, at end {rec['loadavg_end']}"
          " (the machine was shared: other processes ran during the measurement)",
-         f"- scenario {SCENARIO} (paper constraint model), population {POP}, seed {c['seed']}", ""]
+         f"- scenario {SCENARIO}, population {POP}, seed {c['seed']}; each uavjax sweep runs the "
+         "constraint model of its row and is divided by the evaluation floor of that model; pymoo "
+         "runs the paper model; the compile processes and scaling curves run the "
+         f"{USER_MODEL} model (the CLI's default)", ""]
     if s["sweeps"]:
         L += ["## Against pymoo", "",
               f"uavjax: {c['runs']} runs x {c['gens']} generations in one vmapped call; pymoo: "
               f"measured on {c['pymoo_runs']} run(s) x {c['pymoo_gens']} generations per round, "
               "run after run. Rounds interleave pymoo and uavjax; medians over the rounds. "
               "Run time excludes compile.", "",
-              "| implementation | algorithm | HV record | rounds | runs x gens | compile (s) | run (s), median | ms per run-generation | vs pymoo NSGA-III | vs pymoo NSGA-II | run / eval floor | final feasible | final HV (median) |",
-              "|---|---|---|---|---|---|---|---|---|---|---|---|---|"]
+              "| implementation | algorithm | model | HV record | rounds | runs x gens | compile (s) | run (s), median | ms per run-generation | vs pymoo NSGA-III | vs pymoo NSGA-II | run / eval floor | final feasible | final HV (median) |",
+              "|---|---|---|---|---|---|---|---|---|---|---|---|---|---|"]
         for x in s["sweeps"]:
             L.append(
-                f"| {x['impl']} | {x['algorithm']} | {'on' if x['hv_record'] else 'off'} | {x['reps']} | "
+                f"| {x['impl']} | {x['algorithm']} | {x.get('model', USER_MODEL)} | {'on' if x['hv_record'] else 'off'} | {x['reps']} | "
                 f"{x['runs']} x {x['generations']} | {', '.join(f'{v:.1f}' for v in x['compile_s'])} | "
                 f"{x['run_s_median']:.2f} | {x['s_per_run_gen_median'] * 1e3:.3f} | "
                 f"{_f(x.get('speedup_vs_pymoo_nsga3'), '.2f')}x | {_f(x.get('speedup_vs_pymoo_nsga2'), '.2f')}x | "
@@ -716,15 +742,17 @@ def markdown(rec: dict) -> str:
         L += ["", "uavjax compile times are per round: the first compiles, later rounds reuse "
               "the compiled sweep (the runner's in-process cache, or the persistent cache "
               "enabled for this process in a temporary folder).", ""]
-    if "floor" in s:
-        f = s["floor"]
-        L += ["## Against the evaluation floor", "",
-              f"`evaluate` alone (the optimiser's `vmap(vmap(UAVProblem.evaluate))`) on "
-              f"{f['paths']:,} paths ({c['runs']} x {POP} per step x {c['gens']} steps; the sweep "
-              f"evaluates these plus its initial {c['runs']} x {POP}): "
-              f"`lax.scan` {f['scan_s_median']:.2f} s (median of {f['reps']}), loop of jitted calls "
-              f"{_f(f['loop_s_median'], '.2f')} s (once); "
-              f"floor = {f['floor_s']:.2f} s. The ratio run / floor per algorithm is in the table above.", ""]
+    if s.get("floors"):
+        L += ["## Against the evaluation floor", ""]
+        for f in s["floors"].values():
+            L += [f"{f['model'].capitalize()} model: `evaluate` alone (the optimiser's "
+                  f"`vmap(vmap(UAVProblem.evaluate))`) on {f['paths']:,} paths ({c['runs']} x {POP} "
+                  f"per step x {c['gens']} steps; the sweep evaluates these plus its initial "
+                  f"{c['runs']} x {POP}): `lax.scan` {f['scan_s_median']:.2f} s (median of "
+                  f"{f['reps']}), loop of jitted calls {_f(f['loop_s_median'], '.2f')} s (once); "
+                  f"floor = {f['floor_s']:.2f} s.", ""]
+        L += ["The ratio run / floor of each sweep (to the floor of its own model) is in the "
+              "table above.", ""]
     if s["targets"]:
         L += ["## Targets", "", "| target | measured | met |", "|---|---|---|"]
         for k, v in s["targets"].items():
