@@ -298,7 +298,10 @@ def test_killed_run_resumes_to_the_uninterrupted_result(tmp_path):
     """A sweep killed (SIGKILL) after its first checkpoint, resumed from another working
     folder (its --out was relative) with --export added, ends with exactly the populations of
     an uninterrupted sweep; nothing temporary is left and OUT.partial is gone."""
-    args = ["scenario1", "--runs", "2", "--generations", "800", "--pop-size", "16", "--quiet",
+    # 200 generations in chunks of 10: after the first checkpoint 19 chunks remain (seconds of
+    # work even on an idle machine), so the kill, polled every 10 ms, lands mid-sweep.
+    gens = 200
+    args = ["scenario1", "--runs", "2", "--generations", str(gens), "--pop-size", "16", "--quiet",
             "--no-plot", "--chunk", "10", "--seed", "3"]
     full = tmp_path / "full"
     proc = cli(*args, "--out", full)
@@ -319,7 +322,7 @@ def test_killed_run_resumes_to_the_uninterrupted_result(tmp_path):
     assert not cut.exists()  # nothing half-written in the output folder itself
     with np.load(ckpt) as data:
         t_saved = json.loads(bytes(data["meta"]).decode())["t"]
-    assert 0 < t_saved < 800
+    assert 0 < t_saved < gens
     elsewhere = tmp_path / "elsewhere"
     elsewhere.mkdir()
     resumed = cli("--resume", cut, "--quiet", "--export", "waypoints", "--force", cwd=elsewhere)
