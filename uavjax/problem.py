@@ -16,6 +16,7 @@ zone's centre, points outside the box) give finite values and finite gradients.
 
 from __future__ import annotations
 
+import functools
 from typing import NamedTuple
 
 import jax
@@ -110,6 +111,10 @@ def _terrain_term(pz: jax.Array, h: jax.Array, req: jax.Array, literal: bool) ->
     return _div(total, jnp.sum(violated.astype(value.dtype), axis=-1))
 
 
+# Jitted where it is defined: called directly (tests, scripts, the CLI's analysis) it is one
+# compiled program per shape instead of a hundred primitives dispatched and compiled one by
+# one; inside another jitted function it is inlined like any other code.
+@functools.partial(jax.jit, static_argnames=("literal_g3",))
 def evaluate(
     paths: jax.Array, scenario: Scenario, literal_g3: bool | None = None
 ) -> Evaluation:

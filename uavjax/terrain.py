@@ -229,6 +229,9 @@ def _grid_height(x: jax.Array, y: jax.Array, t: GridTerrain) -> jax.Array:
     return (1 - v) * ((1 - u) * z00 + u * z01) + v * ((1 - u) * z10 + u * z11)
 
 
+# Jitted for direct callers (one program per shape, not each primitive on its own); inlined
+# where it is called inside another jitted function.
+@jax.jit
 def height(x: jax.Array, y: jax.Array, terrain: AnalyticTerrain | GridTerrain) -> jax.Array:
     """Terrain height at ``(x, y)``, for any broadcastable ``x`` and ``y``.
 

@@ -27,6 +27,7 @@ ground bulges upward:
 
 from __future__ import annotations
 
+import functools
 import math
 
 import jax
@@ -116,6 +117,7 @@ def grid_slope(terrain: GridTerrain, xp=jnp):
     return xp.sqrt(xp.max(gx2 + gy2))
 
 
+@functools.partial(jax.jit, static_argnames=("n",))  # one program per shape for direct callers
 def segment_margin(a_xy: jax.Array, b_xy: jax.Array, terrain, n: int) -> jax.Array:
     """How far below the smallest sample clearance the clearance of segment ``a -> b`` can
     fall between ``n + 1`` evenly spaced samples (``t = m / n``, both ends included).

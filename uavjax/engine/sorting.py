@@ -21,6 +21,8 @@ order (see ``nd_rank``).
 
 from __future__ import annotations
 
+import functools
+
 import jax
 import jax.numpy as jnp
 
@@ -72,6 +74,8 @@ def dominance_matrix(F: jax.Array) -> jax.Array:
     return le & lt
 
 
+# Jitted for direct callers (one program per shape); inlined inside other jitted code.
+@functools.partial(jax.jit, static_argnames=("n_stop",))
 def nd_rank(
     F: jax.Array,
     cv: jax.Array | None = None,
