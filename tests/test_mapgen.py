@@ -12,7 +12,7 @@ import pytest
 
 from uavjax import mapgen, problem, routes, scenarios
 from uavjax.algorithms.uav import _pad_zones
-from uavjax.terrain import analytic, height
+from uavjax.terrain import AnalyticTerrain, analytic, h2, height
 
 SETTINGS = [
     mapgen.MapSettings(),
@@ -104,8 +104,13 @@ def test_padding_changes_no_height():
     assert padded.terrain.h.shape == (12,)
     rng = np.random.default_rng(0)
     x, y = rng.uniform(0, 300, (2, 1000))
-    np.testing.assert_array_equal(np.asarray(height(x, y, padded.terrain)),
-                                  np.asarray(height(x, y, m.scenario.terrain)))
+    k = m.scenario.terrain.h.shape[0]
+    extra = AnalyticTerrain(*(a[k:] for a in padded.terrain))
+    assert np.all(np.asarray(h2(x, y, extra)) == 0.0)  # the padding's own peaks add exactly 0
+    # `height` is jitted: the program for 12 peaks may round a sum or an exponential of the
+    # others differently by an ulp (seen: 38 of 1000 points, at most 1.2e-7 relative)
+    np.testing.assert_allclose(np.asarray(height(x, y, padded.terrain)),
+                               np.asarray(height(x, y, m.scenario.terrain)), rtol=2.5e-7, atol=0)
     # zones padded as the UAV problem pads them (whose padding is tested against evaluate)
     a, b = mapgen.pad_zones(m.scenario, 10), _pad_zones(m.scenario, 10)
     np.testing.assert_array_equal(np.asarray(a.zones_xy), np.asarray(b.zones_xy))

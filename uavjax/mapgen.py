@@ -319,9 +319,10 @@ def generate_many(seeds: Any, settings: MapSettings | None = None) -> list[Map]:
 
 
 def pad_peaks(scenario: Scenario, count: int) -> Scenario:
-    """``scenario`` with zero-height peaks appended up to ``count`` (none removed): the
-    terrain is unchanged (each adds exactly 0), and maps with different peak counts share
-    compiled code."""
+    """``scenario`` with zero-height peaks appended up to ``count`` (none removed): each adds
+    exactly 0, and maps with different peak counts share compiled code. The heights agree to
+    float32 rounding, not always bit for bit: the program compiled for more peaks may round
+    a sum or an exponential of the others differently (by an ulp)."""
     t = scenario.terrain
     k = int(t.h.shape[0])
     if k >= count:
