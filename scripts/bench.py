@@ -647,7 +647,8 @@ def summarise(rec: dict) -> dict:
     s: dict = {"sweeps": []}
     groups: dict = {}
     for r in rec.get("sweeps", []):
-        key = (r["impl"], r["algorithm"], r.get("hv_record", False), r.get("model", USER_MODEL))
+        # records written before the model was recorded say "?": it cannot be told afterwards
+        key = (r["impl"], r["algorithm"], r.get("hv_record", False), r.get("model", "?"))
         groups.setdefault(key, []).append(r)
     for (impl, alg, hv, model), rs in groups.items():
         s["sweeps"].append({
@@ -670,7 +671,7 @@ def summarise(rec: dict) -> dict:
             x["speedup_vs_pymoo_nsga2"] = ref2["s_per_run_gen_median"] / x["s_per_run_gen_median"]
     s["floors"] = {}
     for model in MODELS:
-        fl = [f for f in rec.get("floor", []) if f.get("model", USER_MODEL) == model]
+        fl = [f for f in rec.get("floor", []) if f.get("model") == model]
         if not fl:
             continue
         floor = {"model": model, "paths": fl[0]["paths"],
@@ -734,7 +735,7 @@ def markdown(rec: dict) -> str:
               "|---|---|---|---|---|---|---|---|---|---|---|---|---|---|"]
         for x in s["sweeps"]:
             L.append(
-                f"| {x['impl']} | {x['algorithm']} | {x.get('model', USER_MODEL)} | {'on' if x['hv_record'] else 'off'} | {x['reps']} | "
+                f"| {x['impl']} | {x['algorithm']} | {x['model']} | {'on' if x['hv_record'] else 'off'} | {x['reps']} | "
                 f"{x['runs']} x {x['generations']} | {', '.join(f'{v:.1f}' for v in x['compile_s'])} | "
                 f"{x['run_s_median']:.2f} | {x['s_per_run_gen_median'] * 1e3:.3f} | "
                 f"{_f(x.get('speedup_vs_pymoo_nsga3'), '.2f')}x | {_f(x.get('speedup_vs_pymoo_nsga2'), '.2f')}x | "
