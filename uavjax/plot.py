@@ -13,7 +13,6 @@ import os
 from collections.abc import Sequence
 from typing import Any
 
-import jax
 import matplotlib
 
 matplotlib.use("Agg")
@@ -56,19 +55,18 @@ def _u(scenario: Any) -> str:
 
 
 _CHUNK = 16384
-_height_jit = jax.jit(height)
 
 
 def _heights(scenario: Any, x: Any, y: Any) -> np.ndarray:
-    """Terrain heights at any number of points, in fixed-size chunks through one jitted
-    kernel, so pictures of every size share a single compilation per terrain type."""
+    """Terrain heights at any number of points, in fixed-size chunks through the jitted
+    ``height``, so pictures of every size share a single compilation per terrain type."""
     x, y = np.broadcast_arrays(np.asarray(x, np.float32), np.asarray(y, np.float32))
     fx, fy = x.reshape(-1), y.reshape(-1)
     n = fx.size
     pad = (-n) % _CHUNK
     fx, fy = np.pad(fx, (0, pad)), np.pad(fy, (0, pad))
     out = [
-        np.asarray(_height_jit(fx[i:i + _CHUNK], fy[i:i + _CHUNK], scenario.terrain))
+        np.asarray(height(fx[i:i + _CHUNK], fy[i:i + _CHUNK], scenario.terrain))
         for i in range(0, fx.size, _CHUNK)
     ]
     return np.concatenate(out)[:n].astype(float).reshape(x.shape)
