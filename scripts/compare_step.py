@@ -13,7 +13,7 @@ the median of the per-repetition ratios baseline / working tree.
 ``--offspring`` also times the UAV algorithms' offspring alone (crossover + preference-point
 mutation, as the step calls it, the problem's data an argument), on the same state, with its
 own cold compile, and checks that both versions' offspring are equal bit for bit. ``--model``
-picks the scenario's constraint model (default: the scenario's own).
+picks the scenario's constraint model (default: the scenario's own); ``--scenario`` is a built-in name or a ``.toml`` scenario file.
 """
 
 from __future__ import annotations
@@ -52,7 +52,11 @@ def load(path: str, args) -> dict:
         from uavjax.engine.runner import run_keys
     finally:
         sys.path.pop(0)
-    sc = scenarios.get(args.scenario, args.model) if args.model else scenarios.get(args.scenario)
+    if args.scenario.endswith(".toml"):  # a scenario file, under its own model unless told
+        sc = scenarios.load(args.scenario)
+        sc = sc.replace(constraint_model=args.model) if args.model else sc
+    else:
+        sc = scenarios.get(args.scenario, args.model) if args.model else scenarios.get(args.scenario)
     prob = UAVProblem(sc)
     alg = registry.build(args.algorithm, prob, 100, 500)
     keys = run_keys(0, args.runs)
