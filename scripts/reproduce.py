@@ -1435,12 +1435,22 @@ def _parse(argv: list[str] | None) -> argparse.Namespace:
 #: the numbers do not depend on ``--jobs``): one thread per process. Measured on the 2-core
 #: machine under load: single-threaded 0.25 s per generation of 30 runs vs 0.38 s with XLA's
 #: thread pool, and two single-threaded workers 1.2x the throughput of one.
-XLA_FLAGS = "--xla_cpu_multi_thread_eigen=false intra_op_parallelism_threads=1"
+#: (XLA reads ``$XLA_FLAGS`` only up to the first word that is not a ``--flag``: until
+#: 2026-12-21 this held a bare ``intra_op_parallelism_threads=1``, which is no XLA flag, so the
+#: fast-compile flags appended after it were never read and smoke runs compiled at the default
+#: level. Ours now go first, ahead of any the caller set.)
+XLA_FLAGS = "--xla_cpu_multi_thread_eigen=false"
 #: ``--fast-compile auto`` switches XLA's backend optimisation level to 0 up to this many
 #: run-generations per configuration. Measured on ANSGA-III-PPS, 30 runs: compile 9.6 s
 #: against 18.3 s, run 0.82 s against 0.18 s per generation.
 FAST_COMPILE_MAX = 2000
 FAST_COMPILE_FLAG = "--xla_backend_optimization_level=0"
+#: With level 0, the CPU backend's older elementwise emitters instead of its fusion emitters
+#: roughly halve the compile again. They must emit one LLVM module: split into parts, as XLA
+#: does by default, their level-0 code made NSGA-III diverge (docs/testing.md, "Optimisation
+#: levels"). The values then differ from plain level 0's by a float32 step at most.
+FAST_COMPILE_FLAGS = (FAST_COMPILE_FLAG, "--xla_cpu_use_fusion_emitters=false",
+                      "--xla_cpu_parallel_codegen_split_count=1")
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -1451,10 +1461,10 @@ def main(argv: list[str] | None = None) -> int:
     flags = XLA_FLAGS
     if args.fast_compile == "on" or (args.fast_compile == "auto"
                                      and args.runs * args.generations <= FAST_COMPILE_MAX):
-        flags += " " + FAST_COMPILE_FLAG
+        flags += " " + " ".join(FAST_COMPILE_FLAGS)
     missing = [f for f in flags.split() if f not in old.split()]
     if missing:
-        os.environ["XLA_FLAGS"] = " ".join([*old.split(), *missing])
+        os.environ["XLA_FLAGS"] = " ".join([*missing, *old.split()])
     t0 = time.perf_counter()
     started = time.strftime("%Y-%m-%dT%H:%M:%S%z")
     load0 = os.getloadavg()

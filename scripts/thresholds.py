@@ -8,7 +8,7 @@ measures, for every such test:
 
 * the pymoo reference (median and worst over 10 seeds) and the limit it sets;
 * the test's own statistic, computed exactly as the test computes it (same keys, same
-  runner, XLA's optimisation level 0 as in the suite), and our spread over 10 runs;
+  runner, the suite's XLA flags), and our spread over 10 runs;
 * what a regression scores: the initial population (40 uniform samples, the feasible
   non-dominated ones kept; median over 10 seeds), i.e. an optimiser that makes no progress.
   A limit between the test's statistic and this catches a regression.
@@ -30,11 +30,13 @@ import os
 import sys
 import time
 
-# The suite's compile setting: the statistics below are then the tests' own numbers.
-os.environ["XLA_FLAGS"] = (os.environ.get("XLA_FLAGS", "") + " --xla_backend_optimization_level=0").strip()
-
 ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 sys.path.insert(0, os.path.join(ROOT, "tests"))
+
+# The suite's compile flags: the statistics below are then the tests' own numbers.
+import xla_flags  # noqa: E402
+
+xla_flags.apply()
 
 import jax  # noqa: E402
 import numpy as np  # noqa: E402

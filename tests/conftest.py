@@ -12,18 +12,12 @@ compiles anew. Subprocesses (the CLI tests, the identity child) read the same ca
 import os
 import tempfile
 
-# Tests check values, not speed: XLA's backend optimisation level 0 compiles 2-3x faster
-# (compiling is most of the suite's time) and runs the tiny test problems slower, which
-# costs less. At level 0 the CPU backend's older elementwise emitters compile about twice as
-# fast again as its default fusion emitters (a small UAV sweep's loop: 23.6 s -> 11.5 s). Set
-# before the first computation starts the backend; subprocesses inherit them. Values compared
-# with a tolerance are tested under these flags; the bit-identity claims are checked with the
-# flags users run (none), in tests/test_identity.py.
-_TEST_FLAGS = {"xla_backend_optimization_level": "0", "xla_cpu_use_fusion_emitters": "false",
-               "xla_cpu_parallel_codegen_split_count": "1"}
-for _flag, _value in _TEST_FLAGS.items():
-    if _flag not in os.environ.get("XLA_FLAGS", ""):
-        os.environ["XLA_FLAGS"] = (os.environ.get("XLA_FLAGS", "") + f" --{_flag}={_value}").strip()
+# The suite's compile flags (level 0, the older CPU emitters in one module: see xla_flags.py).
+# Values compared with a tolerance are tested under them; the bit-identity claims are checked
+# with the flags users run (none), in tests/test_identity.py.
+import xla_flags  # noqa: E402
+
+xla_flags.apply()
 
 import jax  # noqa: E402
 

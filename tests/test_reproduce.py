@@ -435,3 +435,11 @@ def test_program_groups_cover_the_matrix_once_per_program():
     assert groups[0][0]["key"] == rep.FIG9_KEY  # Figure 9's replay can start first
     costs = [sum(rep._cost(c) for c in g) for g in groups[1:]]
     assert costs == sorted(costs, reverse=True)  # then the longest first
+
+
+def test_every_xla_flag_of_the_script_is_read():
+    # XLA reads $XLA_FLAGS only up to the first word that is not a --flag; a bare word once
+    # kept the fast-compile flags behind it from being read at all.
+    words = " ".join([rep.XLA_FLAGS, *rep.FAST_COMPILE_FLAGS]).split()
+    assert words and all(w.startswith("--xla_") and "=" in w for w in words), words
+    assert rep.FAST_COMPILE_FLAG in rep.FAST_COMPILE_FLAGS
