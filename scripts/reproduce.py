@@ -1448,7 +1448,8 @@ FAST_COMPILE_FLAG = "--xla_backend_optimization_level=0"
 #: With level 0, the CPU backend's older elementwise emitters instead of its fusion emitters
 #: roughly halve the compile again. They must emit one LLVM module: split into parts, as XLA
 #: does by default, their level-0 code made NSGA-III diverge (docs/testing.md, "Optimisation
-#: levels"). The values then differ from plain level 0's by a float32 step at most.
+#: levels"). The values then differ from plain level 0's by a float32 step at most. The same
+#: set as the test suite's (``tests/xla_flags.py``; a test keeps the two equal).
 FAST_COMPILE_FLAGS = (FAST_COMPILE_FLAG, "--xla_cpu_use_fusion_emitters=false",
                       "--xla_cpu_parallel_codegen_split_count=1")
 

@@ -443,3 +443,7 @@ def test_every_xla_flag_of_the_script_is_read():
     words = " ".join([rep.XLA_FLAGS, *rep.FAST_COMPILE_FLAGS]).split()
     assert words and all(w.startswith("--xla_") and "=" in w for w in words), words
     assert rep.FAST_COMPILE_FLAG in rep.FAST_COMPILE_FLAGS
+    # a smoke run compiles as the suite does, for the same reasons (tests/xla_flags.py)
+    import xla_flags
+
+    assert set(rep.FAST_COMPILE_FLAGS) == {f"--{k}={v}" for k, v in xla_flags.TEST_FLAGS.items()}
