@@ -562,14 +562,52 @@ def _path_title(alg: str, s: dict[str, Any], feas: bool, cert: bool, m: int) -> 
     return f"{NAMES[alg]}: knee of median-HV run {m} (HV {hv:.4f}, {state})"
 
 
+def _convergence_figure(out: str, key: str, s: dict[str, Any], sub: str) -> str | None:
+    """One configuration's convergence curves (median and IQR over its runs): the file
+    written, or None for a configuration without a history."""
+    from uavjax import plot
+
+    d = _npz(out, key)
+    hist = {k[8:]: v for k, v in d.items() if k.startswith("history_")}
+    if not hist:
+        return None
+    keys = [k for k in ("hv", "feasible_ratio", "epsilon", "stage") if k in hist]
+    fig = plot.plot_convergence(hist, keys=keys, title=(
+        f"{NAMES[s['algorithm']]} on {s['scenario']} ({s['model']} model, {s['reading']} g3): "
+        f"median and IQR over {s['runs']} runs"))
+    return plot.save(fig, os.path.join(
+        out, "figures", "convergence", f"{s['scenario']}-{s['algorithm']}-{s['model']}{sub}.png"))
+
+
 def make_figures(summaries: dict[str, dict[str, Any]], out: str, readings: list[str],
-                 fig9: dict[str, Any] | None) -> list[str]:
-    """Figures 6, 7, 8, 10, 11 and convergence curves per reading; Figure 9 from ``fig9``."""
+                 fig9: dict[str, Any] | None, jobs: int = 1) -> list[str]:
+    """Figures 6, 7, 8, 10, 11 and convergence curves per reading; Figure 9 from ``fig9``.
+
+    With ``jobs > 1`` the per-configuration convergence curves (one figure per configuration,
+    most of the figures of a whole matrix) are drawn by that many worker processes while this
+    one draws the rest; the files are the same, listed in the same order."""
+    import concurrent.futures as cf
+    import multiprocessing as mp
+
     import matplotlib.pyplot as plt
 
     from uavjax import plot
 
-    files = []
+    pool = (cf.ProcessPoolExecutor(max_workers=jobs, mp_context=mp.get_context("spawn"))
+            if jobs > 1 else None)
+    try:
+        files = _draw_figures(summaries, out, readings, fig9, plt, plot, pool)
+        done = [f.result() if isinstance(f, cf.Future) else f for f in files]
+    finally:
+        if pool is not None:
+            pool.shutdown(cancel_futures=True)
+    return [f for f in done if f is not None]
+
+
+def _draw_figures(summaries, out, readings, fig9, plt, plot, pool) -> list:
+    """:func:`make_figures`' figures in order: file names, or futures of ``pool`` for the
+    convergence curves it draws."""
+    files: list = []
     fdir = os.path.join(out, "figures")
 
     def get(reading, s, a, m="paper"):
@@ -657,16 +695,8 @@ def make_figures(summaries: dict[str, dict[str, Any]], out: str, readings: list[
         for key, s in summaries.items():
             if s["reading"] != reading:
                 continue
-            d = _npz(out, key)
-            hist = {k[8:]: v for k, v in d.items() if k.startswith("history_")}
-            if not hist:
-                continue
-            keys = [k for k in ("hv", "feasible_ratio", "epsilon", "stage") if k in hist]
-            fig = plot.plot_convergence(hist, keys=keys, title=(
-                f"{NAMES[s['algorithm']]} on {s['scenario']} ({s['model']} model, {reading} g3): "
-                f"median and IQR over {s['runs']} runs"))
-            files.append(plot.save(fig, os.path.join(
-                fdir, "convergence", f"{s['scenario']}-{s['algorithm']}-{s['model']}{sub}.png")))
+            files.append(_convergence_figure(out, key, s, sub) if pool is None
+                         else pool.submit(_convergence_figure, out, key, s, sub))
         for sc in SCENARIOS:
             algs = [a for a in (*PAPER_ALGORITHMS, *ABLATIONS) if get(reading, sc, a)[0]]
             if not algs:
@@ -1528,7 +1558,7 @@ def main(argv: list[str] | None = None) -> int:
             print(f"figure 9 replay: {time.perf_counter() - t9:.1f} s, matches the sweep: "
                   f"{fig9['replay_matches_sweep']}", flush=True)
         t_fig = time.perf_counter()
-        files = make_figures(summaries, args.out, args.readings, fig9)
+        files = make_figures(summaries, args.out, args.readings, fig9, jobs=args.jobs)
         print(f"{len(files)} figures in {time.perf_counter() - t_fig:.1f} s", flush=True)
     prov["wall_time_s"] = round(time.perf_counter() - t0, 1)
     prov["load_average_end"] = [round(x, 2) for x in os.getloadavg()]

@@ -21,6 +21,7 @@ import importlib.util
 import json
 import math
 import os
+import shutil
 import subprocess
 import sys
 
@@ -447,3 +448,25 @@ def test_every_xla_flag_of_the_script_is_read():
     import xla_flags
 
     assert set(rep.FAST_COMPILE_FLAGS) == {f"--{k}={v}" for k, v in xla_flags.TEST_FLAGS.items()}
+
+
+def test_figures_drawn_by_workers_equal_those_drawn_in_process(out, tmp_path):
+    # The smoke run draws its convergence curves in worker processes (--jobs 2); drawing every
+    # figure again here, in this process, from copies of its run files gives the same bytes.
+    d = out[0]
+    shutil.copytree(os.path.join(d, "runs"), tmp_path / "runs")
+    summaries = {}
+    for name in sorted(os.listdir(tmp_path / "runs")):
+        if name.endswith(".json"):
+            with open(tmp_path / "runs" / name) as fh:
+                s = json.load(fh)
+            summaries[rep.config_key(s["reading"], s["scenario"], s["algorithm"], s["model"])] = s
+    files = rep.make_figures(summaries, str(tmp_path), ["intended", "literal-g3"], None, jobs=1)
+    rels = {os.path.relpath(f, tmp_path) for f in files}
+    assert sum(r.startswith("figures/convergence/") for r in rels) == len(KEYS)
+    theirs = {os.path.relpath(os.path.join(r, f), d) for r, _, fs in os.walk(os.path.join(d, "figures"))
+              for f in fs}
+    assert rels == theirs - {"figures/fig9_stages_scenario2.png"}
+    for rel in sorted(rels):
+        with open(tmp_path / rel, "rb") as a, open(os.path.join(d, rel), "rb") as b:
+            assert a.read() == b.read(), rel
