@@ -589,14 +589,10 @@ def make_figures(summaries: dict[str, dict[str, Any]], out: str, readings: list[
     import concurrent.futures as cf
     import multiprocessing as mp
 
-    import matplotlib.pyplot as plt
-
-    from uavjax import plot
-
     pool = (cf.ProcessPoolExecutor(max_workers=jobs, mp_context=mp.get_context("spawn"))
             if jobs > 1 else None)
     try:
-        files = _draw_figures(summaries, out, readings, fig9, plt, plot, pool)
+        files = _draw_figures(summaries, out, readings, fig9, pool)
         done = [f.result() if isinstance(f, cf.Future) else f for f in files]
     finally:
         if pool is not None:
@@ -604,9 +600,13 @@ def make_figures(summaries: dict[str, dict[str, Any]], out: str, readings: list[
     return [f for f in done if f is not None]
 
 
-def _draw_figures(summaries, out, readings, fig9, plt, plot, pool) -> list:
+def _draw_figures(summaries, out, readings, fig9, pool) -> list:
     """:func:`make_figures`' figures in order: file names, or futures of ``pool`` for the
     convergence curves it draws."""
+    import matplotlib.pyplot as plt
+
+    from uavjax import plot
+
     files: list = []
     fdir = os.path.join(out, "figures")
 
