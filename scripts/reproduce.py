@@ -1465,10 +1465,9 @@ def _parse(argv: list[str] | None) -> argparse.Namespace:
 #: the numbers do not depend on ``--jobs``): one thread per process. Measured on the 2-core
 #: machine under load: single-threaded 0.25 s per generation of 30 runs vs 0.38 s with XLA's
 #: thread pool, and two single-threaded workers 1.2x the throughput of one.
-#: (XLA reads ``$XLA_FLAGS`` only up to the first word that is not a ``--flag``: until
-#: 2026-12-21 this held a bare ``intra_op_parallelism_threads=1``, which is no XLA flag, so the
-#: fast-compile flags appended after it were never read and smoke runs compiled at the default
-#: level. Ours now go first, ahead of any the caller set.)
+#: Every word here must be a ``--flag``: XLA reads ``$XLA_FLAGS`` only up to the first word
+#: that is not one, so the fast-compile flags after a bare word would go unread. They are also
+#: put ahead of any flags the caller set, for the same reason.
 XLA_FLAGS = "--xla_cpu_multi_thread_eigen=false"
 #: ``--fast-compile auto`` switches XLA's backend optimisation level to 0 up to this many
 #: run-generations per configuration. Measured on ANSGA-III-PPS, 30 runs: compile 9.6 s

@@ -20,8 +20,11 @@ TEST_FLAGS = {
 
 
 def apply() -> None:
-    """Add each flag to ``$XLA_FLAGS`` unless it is set there already. Call it before the
-    first computation starts the backend; subprocesses inherit the variable."""
-    for flag, value in TEST_FLAGS.items():
-        if flag not in os.environ.get("XLA_FLAGS", ""):
-            os.environ["XLA_FLAGS"] = (os.environ.get("XLA_FLAGS", "") + f" --{flag}={value}").strip()
+    """Put each flag not set in ``$XLA_FLAGS`` already ahead of what is there: XLA reads the
+    variable only up to its first word that is not a ``--flag``, so flags appended after such
+    a word would be dropped without a word. Call it before the first computation starts the
+    backend; subprocesses inherit the variable."""
+    old = os.environ.get("XLA_FLAGS", "")
+    missing = [f"--{flag}={value}" for flag, value in TEST_FLAGS.items() if flag not in old]
+    if missing:
+        os.environ["XLA_FLAGS"] = " ".join([*missing, *old.split()])
