@@ -327,7 +327,11 @@ def test_real_example_keeps_the_dem_georeference():
     loc = fr.to_local(north - (i + 0.5) * dx, west + (j + 0.5) * dx)
     h = np.asarray(height(loc[:, 0], loc[:, 1], sc.terrain)) * 1000
     nb = np.stack([elev[i + a, j + b] for a in (-1, 0, 1) for b in (-1, 0, 1)])
-    assert np.all((h >= nb.min(0) - 0.5) & (h <= nb.max(0) + 0.5))
+    # The model is an upper envelope of the DEM's bilinear surface, which passes through the
+    # pixel centres: never below a centre (to float32 rounding of a few hundred metres), and
+    # near a sharp crest a few metres above its 3 x 3 neighbourhood (a cell is raised whole).
+    assert np.all(h >= elev[i, j] - 0.005), np.min(h - elev[i, j])
+    assert np.all((h >= nb.min(0) - 0.5) & (h <= nb.max(0) + 5.0))
     assert np.mean(np.abs(h - elev[i, j])) < 15  # metres, on 74 x 93 m cells of this relief
     # The zones: three polygons (one concave) and one circle, the start and end outside.
     assert sc.poly_xy.shape[0] == 3 and sc.zones_r.shape == (1,)

@@ -206,9 +206,11 @@ def _read_grid_arrays(f: _File, t: dict, base: Path, units: str, fmt: str):
     return _matplotlib_dem(f, need, units)
 
 
-def _read_grid(f: _File, t: dict, base: Path, units: str) -> GridTerrain:
+def _read_grid(f: _File, t: dict, base: Path, units: str, alt_m: float = 0.0) -> GridTerrain:
     """A gridded terrain from an .npz file (path relative to the scenario file), checked as
-    the model will hold it: in float32, after scaling."""
+    the model will hold it: in float32, after scaling. An ``"xyz"`` file's z is already the
+    local z; matplotlib's DEM holds elevations above sea level, which become heights above
+    the origin (``alt_m``, metres, as the frame and the exporters take ``origin.alt``)."""
     fmt = f.string(t.get("format", "xyz"), "terrain.format", ("xyz", "matplotlib"))
     xy_scale = f.number(t.get("xy_scale", 1.0), "terrain.xy_scale", lo=0, lo_open=True)
     z_scale = f.number(t.get("z_scale", 1.0), "terrain.z_scale", lo=0, lo_open=True)
@@ -218,6 +220,8 @@ def _read_grid(f: _File, t: dict, base: Path, units: str) -> GridTerrain:
     if z.shape != (y.size, x.size):
         raise f.fail("terrain.file", f"z must have shape (len(y), len(x)) = {(y.size, x.size)}, got {z.shape}")
     scaled = {"x": x * xy_scale, "y": y * xy_scale, "z": z * z_scale}
+    if fmt == "matplotlib" and alt_m:
+        scaled["z"] = scaled["z"] - alt_m * (1e-3 if units == "km" else 1.0)
     for key, a in scaled.items():
         field = "terrain.z_scale" if key == "z" else "terrain.xy_scale"
         if not np.all(np.abs(a) <= MAX_MAGNITUDE):
@@ -399,7 +403,7 @@ def _read_terrain(f: _File, doc: dict, p: Path, units: str, geo: _GeoInput, lowe
     kind = f.string(te.get("type"), "terrain.type", ("peaks", "grid", "geotiff"))
     f.table(te, "terrain", f"terrain.{kind}")
     if kind == "grid":
-        return _read_grid(f, te, p, units)
+        return _read_grid(f, te, p, units, geo.origin[2] if geo.origin else 0.0)
     if kind == "geotiff":
         return geo.geotiff(te, lower, upper)
     pk = te["peaks"]

@@ -1,13 +1,16 @@
-"""GeoTIFF elevation (rasterio) reprojected to a scenario's local frame as a GridTerrain.
+"""GeoTIFF elevation (rasterio) on a scenario's local frame as a GridTerrain.
 
 :func:`read_geotiff` opens the file with its CRS, cuts the window that covers the mission's
-box (plus a margin) so that a large file is never read whole, and resamples that window
-bilinearly (``rasterio.warp.reproject``) onto a regular grid of the local transverse Mercator
-frame (:mod:`uavjax.geo.frame`) with nodes every ``resolution``. Heights are converted from
-the file's vertical units (metres unless the band says feet) to the scenario's units.
+box (plus a margin) so that a large file is never read whole, and puts it on a regular grid
+of the local transverse Mercator frame (:mod:`uavjax.geo.frame`) with nodes every
+``resolution``, as an upper envelope of the file's own bilinear surface (:func:`_envelope`:
+the certified model must not sit below the DEM). Heights are converted from the file's
+vertical units (metres unless the band says feet) to the scenario's units, relative to the
+origin's altitude.
 
 Nodata: cells flagged nodata (or NaN) are an error by default, naming where they lie; a
-scenario may instead give a number to fill them with (in the file's vertical units).
+scenario may instead give a number to fill them with (in the file's vertical units). A
+height below :data:`VOID_BELOW_M` (an untagged void marker) is an error.
 """
 
 from __future__ import annotations
@@ -22,7 +25,7 @@ from uavjax.geo import GeoError, require
 from uavjax.geo.frame import LocalFrame
 from uavjax.terrain import GridTerrain, grid
 
-__all__ = ["read_geotiff", "VERTICAL_UNITS"]
+__all__ = ["read_geotiff", "VERTICAL_UNITS", "MAX_GRID_NODES", "MAX_WINDOW_PIXELS", "VOID_BELOW_M"]
 
 VERTICAL_UNITS = {"": 1.0, "m": 1.0, "metre": 1.0, "meter": 1.0, "metres": 1.0, "meters": 1.0,
                   "ft": 0.3048, "foot": 0.3048, "feet": 0.3048,
@@ -33,17 +36,23 @@ def _default_fail(field: str, what: str) -> GeoError:
     return GeoError(f"{field}: {what}")
 
 
-def _source_pixel_m(src: Any, frame: LocalFrame, cx: float, cy: float) -> float:
-    """The file's pixel size in metres near the local point ``(cx, cy)`` (the smaller axis)."""
+def _source_pixel_m(src: Any, frame: LocalFrame, cx: float, cy: float, fail) -> float:
+    """The file's pixel size in metres near the local point ``(cx, cy)`` (the shorter of its
+    two sides). Both pixel vectors of the affine transform are used, so that a raster turned
+    by 90 degrees (``a = e = 0``) or south-up has its true size."""
     warp = require("rasterio.warp", "GeoTIFF terrain")
     lat, lon, _ = frame.to_geodetic([cx, cy, 0.0])
     (sx,), (sy,) = warp.transform("EPSG:4326", src.crs, [float(lon)], [float(lat)])
     a = src.transform
-    px = [sx, sx + a.a, sx]
-    py = [sy, sy, sy + a.e]
+    px = [sx, sx + a.a, sx + a.b]  # one step along a row (column + 1), one down a column
+    py = [sy, sy + a.d, sy + a.e]
     lx, ly = frame.from_crs(src.crs, px, py)
-    return float(min(math.hypot(lx[1] - lx[0], ly[1] - ly[0]),
+    size = float(min(math.hypot(lx[1] - lx[0], ly[1] - ly[0]),
                      math.hypot(lx[2] - lx[0], ly[2] - ly[0]))) * frame.scale
+    if not (math.isfinite(size) and size > 0):
+        raise fail("terrain.file", f"GeoTIFF has a degenerate pixel (transform {tuple(a)[:6]}); "
+                   "give terrain.resolution or fix its georeference")
+    return size
 
 
 def read_geotiff(
@@ -58,6 +67,11 @@ def read_geotiff(
     fail: Callable[[str, str], Exception] = _default_fail,
 ) -> GridTerrain:
     """The GeoTIFF at ``path`` as a :class:`GridTerrain` over the box ``lower..upper``.
+
+    The grid's bilinear surface is an upper envelope of the file's own bilinear surface
+    (see :func:`_envelope`), and its heights are relative to the frame's origin:
+    ``z = (elevation_m - origin alt_m) / frame.scale``, so that ``alt = origin.alt + z`` (what
+    the exporters write) gives back the file's elevation.
 
     Args:
       path: the GeoTIFF (band 1 is the elevation).
@@ -75,15 +89,25 @@ def read_geotiff(
     except rasterio.errors.RasterioIOError as e:
         raise fail("terrain.file", f"cannot read {str(path)!r} as a GeoTIFF ({e})") from None
     with src:
-        to_units = VERTICAL_UNITS[_vertical_unit(src, path, fail)] / frame.scale
-        target = _target_grid(src, frame, lower, upper, resolution, margin)
-        dst = _resample(src, frame, target, nodata, path, fail)
+        unit_m = VERTICAL_UNITS[_vertical_unit(src, path, fail)]
+        target = _target_grid(src, frame, lower, upper, resolution, margin, fail)
+        z_file = _resample(src, frame, target, nodata, unit_m, path, fail)
     x0, y0, nx, ny, res = target
-    z = dst[::-1] * to_units  # rows north-down in the raster, y increasing in the grid
+    # Heights above the datum become heights above the origin (frame.origin[2] is metres,
+    # as the exporters read it).
+    z = (z_file * unit_m - frame.origin[2]) / frame.scale
     xs = x0 + res * np.arange(nx)
     ys = y0 + res * np.arange(ny)
     _check_nodata(z, xs, ys, frame, path, fail)
-    return grid(xs, ys, z)
+    return grid(xs, ys, _round_up_f32(z))
+
+
+def _round_up_f32(z: np.ndarray) -> np.ndarray:
+    """``z`` in float32, rounded up where rounding to nearest went down: the envelope must
+    not lose its margin in the cast."""
+    z32 = z.astype(np.float32)
+    low = z32.astype(np.float64) < z
+    return np.where(low, np.nextafter(z32, np.float32(np.inf)), z32)
 
 
 def _vertical_unit(src: Any, path: Any, fail) -> str:
@@ -99,28 +123,6 @@ def _vertical_unit(src: Any, path: Any, fail) -> str:
     return unit
 
 
-def _resample(src: Any, frame: LocalFrame, target: tuple, nodata, path: Any, fail) -> np.ndarray:
-    """The file's heights resampled bilinearly onto the target grid ``(x0, y0, nx, ny,
-    spacing)`` of the local frame: ``(ny, nx)``, rows north-down, NaN where there is no data
-    (nodata cells filled with ``nodata`` first unless it is ``"error"``)."""
-    warp = require("rasterio.warp", "terrain.type = \"geotiff\"")
-    from affine import Affine
-
-    x0, y0, nx, ny, res = target
-    m = frame.scale
-    left, bottom = x0 * m, y0 * m
-    right, top = (x0 + (nx - 1) * res) * m, (y0 + (ny - 1) * res) * m
-    data, wt = _read_window(src, frame, (left, bottom, right, top), path, fail)
-    if nodata != "error":
-        data = np.where(np.isnan(data), float(nodata), data)
-    dst = np.full((ny, nx), np.nan)
-    dt = Affine(res * m, 0.0, left - res * m / 2, 0.0, -res * m, top + res * m / 2)
-    warp.reproject(data, dst, src_transform=wt, src_crs=src.crs, src_nodata=np.nan,
-                   dst_transform=dt, dst_crs=frame.crs, dst_nodata=np.nan,
-                   resampling=warp.Resampling.bilinear)
-    return dst
-
-
 def _check_nodata(z: np.ndarray, xs: np.ndarray, ys: np.ndarray, frame: LocalFrame, path: Any,
                   fail) -> None:
     """An error naming the first grid node without a height (and how many there are)."""
@@ -133,14 +135,36 @@ def _check_nodata(z: np.ndarray, xs: np.ndarray, ys: np.ndarray, frame: LocalFra
                    f"lon {float(lon):.6f}; give terrain.nodata = <fill height> to fill them")
 
 
-def _target_grid(src: Any, frame: LocalFrame, lower: Any, upper: Any, resolution, margin):
+#: Most nodes of the resampled grid (2000 x 2000): the model, its cell bounds and the
+#: envelope's work arrays grow with it, and a finer grid than this over one mission is a
+#: mistyped resolution rather than a wish.
+MAX_GRID_NODES = 4_000_000
+#: Most pixels of the file's window under the mission (a coarse grid over a fine raster
+#: still reads every pixel under the box).
+MAX_WINDOW_PIXELS = 64_000_000
+#: Heights below this (metres) are no ground: the deepest ocean is about -11 000 m, while
+#: SRTM and many DEMs mark voids with -32768 (or -9999 ... -32767) without a nodata tag.
+VOID_BELOW_M = -12_000.0
+
+
+def _target_grid(src: Any, frame: LocalFrame, lower: Any, upper: Any, resolution, margin,
+                 fail=_default_fail):
     """The local grid covering the box plus its margin: ``(x0, y0, nx, ny, spacing)``, nodes
-    on multiples of the spacing (so two boxes share nodes)."""
+    on multiples of the spacing (so two boxes share nodes). A grid above
+    :data:`MAX_GRID_NODES` is an error naming ``terrain.resolution``."""
     lo = np.asarray(lower, np.float64)[:2]
     hi = np.asarray(upper, np.float64)[:2]
     cx, cy = (lo + hi) / 2
-    res = resolution if resolution else _source_pixel_m(src, frame, cx, cy) / frame.scale
+    res = resolution if resolution else _source_pixel_m(src, frame, cx, cy, fail) / frame.scale
     pad = 0.02 * float(np.max(hi - lo)) + 2 * res if margin is None else margin
+    # Counted in floats first: a tiny spacing would overflow an integer or memory.
+    fx = (hi[0] - lo[0] + 2 * pad) / res + 3
+    fy = (hi[1] - lo[1] + 2 * pad) / res + 3
+    if not (fx * fy <= MAX_GRID_NODES):
+        need = res * math.sqrt(fx * fy / MAX_GRID_NODES)
+        raise fail("terrain.resolution", f"a spacing of {res:.6g} {frame.units} would make a grid of "
+                   f"{fx:.4g} x {fy:.4g} = {fx * fy:.4g} nodes over the box and its margin, above the "
+                   f"limit of {MAX_GRID_NODES:,}; give terrain.resolution >= {need:.3g}")
     x0 = math.floor((lo[0] - pad) / res) * res
     y0 = math.floor((lo[1] - pad) / res) * res
     nx = math.ceil((hi[0] + pad - x0) / res) + 1
@@ -148,25 +172,247 @@ def _target_grid(src: Any, frame: LocalFrame, lower: Any, upper: Any, resolution
     return x0, y0, nx, ny, res
 
 
-def _read_window(src: Any, frame: LocalFrame, box_m: tuple, path: Any, fail) -> tuple:
-    """Band 1 over the window of the file that covers ``box_m`` (local metres, left bottom
-    right top) plus two cells, nodata as NaN, and the window's transform. A box reaching
-    beyond the raster is an error."""
-    warp = require("rasterio.warp", "terrain.type = \"geotiff\"")
-    from rasterio.windows import Window, from_bounds
+def _to_source(frame: LocalFrame, crs: Any):
+    """``f(x, y)``: local coordinates (frame units) -> the file's CRS, an error for points
+    PROJ cannot convert."""
+    pyproj = require("pyproj", "GeoTIFF terrain")
+    t = pyproj.Transformer.from_crs(frame.crs, pyproj.CRS.from_user_input(crs.to_wkt()), always_xy=True)
 
-    sb = warp.transform_bounds(frame.crs, src.crs, *box_m, densify_pts=64)
-    rb = src.bounds
-    if sb[0] < rb.left or sb[2] > rb.right or sb[1] < rb.bottom or sb[3] > rb.top:
+    def f(x, y):
+        u, v = t.transform(np.asarray(x, np.float64) * frame.scale, np.asarray(y, np.float64) * frame.scale)
+        u, v = np.asarray(u, np.float64), np.asarray(v, np.float64)
+        if not (np.isfinite(u).all() and np.isfinite(v).all()):
+            raise GeoError("bounds: PROJ cannot convert the mission box into the GeoTIFF's CRS")
+        return u, v
+
+    return f
+
+
+def _read_window(src: Any, frame: LocalFrame, target: tuple, unit_m: float, path: Any,
+                 fail) -> tuple:
+    """Band 1 over the window of the file that covers the target grid plus two pixels,
+    nodata as NaN, and the window's transform. A grid reaching beyond the raster is an
+    error; so is a height below :data:`VOID_BELOW_M` (an untagged void).
+
+    Works in pixel coordinates (``~transform``), so rotated, turned and south-up rasters
+    are cut like north-up ones."""
+    from rasterio.windows import Window
+
+    x0, y0, nx, ny, res = target
+    x1, y1 = x0 + (nx - 1) * res, y0 + (ny - 1) * res
+    t = np.linspace(0.0, 1.0, 65)
+    bx = np.concatenate([x0 + (x1 - x0) * t, np.full(65, x1), x1 - (x1 - x0) * t, np.full(65, x0)])
+    by = np.concatenate([np.full(65, y0), y0 + (y1 - y0) * t, np.full(65, y1), y1 - (y1 - y0) * t])
+    sx, sy = _to_source(frame, src.crs)(bx, by)
+    col, row = _apply(~src.transform, sx, sy)
+    if col.min() < 0 or row.min() < 0 or col.max() > src.width or row.max() > src.height:
+        cx, cy = _apply(src.transform, np.array([0, src.width, 0, src.width]), np.array([0, 0, src.height, src.height]))
+        sb = (sx.min(), sy.min(), sx.max(), sy.max())
+        rb = (cx.min(), cy.min(), cx.max(), cy.max())
         raise fail("bounds", f"the mission box (with its margin) covers {_fmt(sb)} in the GeoTIFF's "
-                   f"CRS, outside the raster {str(path)!r}, which covers {_fmt(tuple(rb))}")
-    win = from_bounds(*sb, transform=src.transform)
-    c0, r0 = max(0, math.floor(win.col_off) - 2), max(0, math.floor(win.row_off) - 2)
-    c1 = min(src.width, math.ceil(win.col_off + win.width) + 2)
-    r1 = min(src.height, math.ceil(win.row_off + win.height) + 2)
+                   f"CRS, outside the raster {str(path)!r}, which covers {_fmt(rb)}")
+    c0, r0 = max(0, math.floor(col.min()) - 2), max(0, math.floor(row.min()) - 2)
+    c1 = min(src.width, math.ceil(col.max()) + 2)
+    r1 = min(src.height, math.ceil(row.max()) + 2)
+    if (c1 - c0) * (r1 - r0) > MAX_WINDOW_PIXELS:
+        raise fail("terrain.file", f"GeoTIFF {str(path)!r} has {(c1 - c0) * (r1 - r0):,} pixels under the "
+                   f"mission box, above the limit of {MAX_WINDOW_PIXELS:,}; resample it coarser first")
     win = Window(c0, r0, c1 - c0, r1 - r0)
-    band = src.read(1, window=win, masked=True).astype(np.float64)
-    return band.filled(np.nan), src.window_transform(win)
+    band = src.read(1, window=win, masked=True).astype(np.float64).filled(np.nan)
+    deep = band * unit_m < VOID_BELOW_M
+    if deep.any():
+        v = float(band[deep][0])
+        tag = "no nodata tag" if src.nodata is None else f"nodata tagged as {src.nodata:g}, not this"
+        raise fail("terrain.file", f"GeoTIFF {str(path)!r} has {int(deep.sum())} cells of height {v:g} "
+                   f"under the mission box, below {VOID_BELOW_M:g} m (deeper than any ocean: a void "
+                   f"marker) and {tag}; tag it (gdal_edit.py -a_nodata {v:g} FILE) and give terrain.nodata")
+    t = src.transform  # the window's transform: the file's, shifted to pixel (c0, r0)
+    wt = type(t)(t.a, t.b, t.c + t.a * c0 + t.b * r0, t.d, t.e, t.f + t.d * c0 + t.e * r0)
+    return band, wt
+
+
+def _apply(a: Any, x: Any, y: Any) -> tuple[np.ndarray, np.ndarray]:
+    """The affine map ``a`` on arrays ``(x, y)``."""
+    x, y = np.asarray(x, np.float64), np.asarray(y, np.float64)
+    return a.a * x + a.b * y + a.c, a.d * x + a.e * y + a.f
+
+
+def _bilinear(data: np.ndarray, fc: np.ndarray, fr: np.ndarray) -> np.ndarray:
+    """``data`` bilinear between pixel centres at centre coordinates ``(fc, fr)`` (pixel
+    ``(r, c)``'s centre is at ``(c, r)``), the edge value continuing outwards; NaN spreads."""
+    h, w = data.shape
+    c = np.clip(np.floor(fc), 0, max(w - 2, 0)).astype(np.intp)
+    r = np.clip(np.floor(fr), 0, max(h - 2, 0)).astype(np.intp)
+    tc = np.clip(fc - c, 0.0, 1.0) if w > 1 else np.zeros_like(fc)
+    tr = np.clip(fr - r, 0.0, 1.0) if h > 1 else np.zeros_like(fr)
+    c1, r1 = np.minimum(c + 1, w - 1), np.minimum(r + 1, h - 1)
+    top = data[r, c] * (1 - tc) + data[r, c1] * tc
+    bot = data[r1, c] * (1 - tc) + data[r1, c1] * tc
+    return top * (1 - tr) + bot * tr
+
+
+def _envelope(data: np.ndarray, wt: Any, frame: LocalFrame, crs: Any, target: tuple) -> np.ndarray:
+    """Node heights ``(ny, nx)`` (rows south to north) whose bilinear surface lies on or
+    above the file's own surface ``S`` (GDAL's convention: bilinear between pixel centres,
+    in the file's CRS) everywhere in the grid.
+
+    Why it holds. ``B0``, the file's surface sampled at the nodes, is bilinear on each grid
+    cell C. :func:`_cell_excess` gives ``d_C``, the largest ``S - B0`` over C (C cut by the
+    lines through pixel centres into pieces on which both surfaces are smooth quadratics;
+    the maximum lies on a piece's edge or at its critical point, and all are searched). Each
+    node is raised by the largest ``d_C`` of the (up to four) cells touching it; on C the
+    raised surface is ``B0`` plus a convex combination of raises that are each ``>= d_C``,
+    so it is ``>= S``. A grid aligned with the file's pixels has ``d_C = 0`` (it is the
+    file's surface); a plane has ``d_C = 0``. The one approximation, the projection taken as
+    affine over one cell, is below a millimetre for any real relief.
+    """
+    x0, y0, nx, ny, res = target
+    xs, ys = x0 + res * np.arange(nx), y0 + res * np.arange(ny)
+    X, Y = np.meshgrid(xs, ys)
+    sx, sy = _to_source(frame, crs)(X, Y)
+    col, row = _apply(~wt, sx, sy)
+    fc, fr = col - 0.5, row - 0.5  # pixel-centre coordinates: pixel (r, c) is at (c, r)
+    b0 = _bilinear(data, fc, fr)
+    # In bands of cell rows: the search holds a few dozen values per cell at once.
+    step = max(1, 200_000 // (nx - 1))
+    d = np.concatenate([_cell_excess(data, fc[j:j + step + 1], fr[j:j + step + 1], b0[j:j + step + 1])
+                        for j in range(0, ny - 1, step)]).reshape(ny - 1, nx - 1)
+    lift = np.zeros_like(b0)
+    for sj in (slice(None, -1), slice(1, None)):
+        for si in (slice(None, -1), slice(1, None)):
+            lift[sj, si] = np.maximum(lift[sj, si], d)
+    return b0 + lift
+
+
+def _cell_excess(data: np.ndarray, fc: np.ndarray, fr: np.ndarray, b0: np.ndarray) -> np.ndarray:
+    """Per grid cell (flattened, row-major), ``max(0, max over the cell of S - B0)``; NaN
+    where a pixel the cell uses has no data.
+
+    A cell is ``(s, t)`` in ``[0, 1]^2``; its pixel coordinates ``(u, v)`` are bilinear in
+    the corners' (affine up to the projection's curvature). On a piece between centre lines
+    ``S`` is bilinear in ``(u, v)``, ``B0`` bilinear in ``(s, t)``, so ``S - B0`` is a
+    quadratic: its maximum over the piece is on the piece's boundary or at its critical
+    point. Boundaries lie on the cell's four edges and on the centre lines ``u = k``,
+    ``v = l`` crossing it; along each such chord ``S - B0`` is quadratic between crossings,
+    so the chord's maximum is at a crossing or at a parabola's vertex. Every candidate is
+    evaluated exactly, so the result is a true value of ``S - B0`` and the largest one."""
+    def corners(a):
+        return (a[:-1, :-1].ravel(), a[:-1, 1:].ravel(), a[1:, :-1].ravel(), a[1:, 1:].ravel())
+
+    U, V, Z = corners(fc), corners(fr), corners(b0)
+    n = U[0].size
+
+    def excess(s, t):
+        """S - B0 at cell coordinates (s, t), shaped (n,) or (n, m)."""
+        s, t = np.broadcast_arrays(s, t)
+        w = ((1 - s) * (1 - t), s * (1 - t), (1 - s) * t, s * t)
+
+        def mix(q):
+            qq = [c[:, None] for c in q] if s.ndim == 2 else list(q)
+            return qq[0] * w[0] + qq[1] * w[1] + qq[2] * w[2] + qq[3] * w[3]
+
+        return _bilinear(data, mix(U), mix(V)) - mix(Z)
+
+    best = np.zeros(n)
+
+    def chord(sa, ta, sb, tb):
+        """Largest S - B0 along the segment (sa, ta) -> (sb, tb), each (n,)."""
+        ua = U[0] * (1 - sa) * (1 - ta) + U[1] * sa * (1 - ta) + U[2] * (1 - sa) * ta + U[3] * sa * ta
+        ub = U[0] * (1 - sb) * (1 - tb) + U[1] * sb * (1 - tb) + U[2] * (1 - sb) * tb + U[3] * sb * tb
+        va = V[0] * (1 - sa) * (1 - ta) + V[1] * sa * (1 - ta) + V[2] * (1 - sa) * ta + V[3] * sa * ta
+        vb = V[0] * (1 - sb) * (1 - tb) + V[1] * sb * (1 - tb) + V[2] * (1 - sb) * tb + V[3] * sb * tb
+        lams = [np.zeros((n, 1)), np.ones((n, 1))]
+        for qa, qb in ((ua, ub), (va, vb)):
+            lo = np.floor(np.minimum(qa, qb))
+            k = int(np.nanmax(np.ceil(np.abs(qb - qa)))) + 2 if n else 2
+            m = lo[:, None] + np.arange(k)[None, :]
+            dq = (qb - qa)[:, None]
+            with np.errstate(divide="ignore", invalid="ignore"):
+                lam = (m - qa[:, None]) / dq
+            lams.append(np.where(np.isfinite(lam), np.clip(lam, 0.0, 1.0), 1.0))
+        lam = np.sort(np.concatenate(lams, axis=1), axis=1)
+        ds, dt = (sb - sa)[:, None], (tb - ta)[:, None]
+
+        def at(lm):
+            return excess(sa[:, None] + ds * lm, ta[:, None] + dt * lm)
+
+        f = at(lam)
+        la, lb = lam[:, :-1], lam[:, 1:]
+        fa, fb, fm = f[:, :-1], f[:, 1:], at((la + lb) / 2)
+        curv = 2 * fa + 2 * fb - 4 * fm  # q(mu) = fa + slope mu + curv mu^2 on the segment
+        slope = 4 * fm - 3 * fa - fb
+        with np.errstate(divide="ignore", invalid="ignore"):
+            mu = np.where(curv < 0, -slope / (2 * curv), 0.0)
+        mu = np.clip(np.nan_to_num(mu), 0.0, 1.0)
+        fv = at(la + mu * (lb - la))
+        return np.maximum(np.max(f, axis=1), np.maximum(np.max(fm, axis=1), np.max(fv, axis=1)))
+
+    z0, o1 = np.zeros(n), np.ones(n)
+    for sa, ta, sb, tb in ((z0, z0, o1, z0), (o1, z0, o1, o1), (o1, o1, z0, o1), (z0, o1, z0, z0)):
+        best = np.maximum(best, chord(sa, ta, sb, tb))
+    # Centre lines across the cell, with u (or v) affine in (s, t) from three corners.
+    for Q in (U, V):
+        a, b = Q[1] - Q[0], Q[2] - Q[0]
+        lo = np.floor(np.minimum.reduce(Q))
+        k = int(np.nanmax(np.ceil(np.maximum.reduce(Q)) - lo)) + 1 if n else 1
+        for i in range(k):
+            c = lo + i - Q[0]  # a s + b t = c
+            with np.errstate(divide="ignore", invalid="ignore"):
+                pts = [(z0, c / b), (o1, (c - a) / b), (c / a, z0), ((c - b) / a, o1)]
+            ok = [np.isfinite(ps) & np.isfinite(pt) & (ps >= -1e-12) & (ps <= 1 + 1e-12)
+                  & (pt >= -1e-12) & (pt <= 1 + 1e-12) for ps, pt in pts]
+            proj = [np.where(o, -b * ps + a * pt, np.nan) for o, (ps, pt) in zip(ok, pts, strict=True)]
+            pr = np.stack(proj)
+            valid = np.sum(np.stack(ok), axis=0) >= 1
+            sel = np.where(valid[None], pr, 0.0)
+            lo_i = np.nanargmin(np.where(np.isnan(sel), np.inf, sel), axis=0)
+            hi_i = np.nanargmax(np.where(np.isnan(sel), -np.inf, sel), axis=0)
+            S = np.stack([np.clip(np.nan_to_num(ps), 0, 1) for ps, _ in pts])
+            T = np.stack([np.clip(np.nan_to_num(pt), 0, 1) for _, pt in pts])
+            idx = np.arange(n)
+            sa, ta = np.where(valid, S[lo_i, idx], 0.0), np.where(valid, T[lo_i, idx], 0.0)
+            sb, tb = np.where(valid, S[hi_i, idx], 0.0), np.where(valid, T[hi_i, idx], 0.0)
+            best = np.maximum(best, chord(sa, ta, sb, tb))
+    # Critical points inside the pieces (a strict maximum needs S - B0 concave there).
+    h, w = data.shape
+    au, bu, av, bv = U[1] - U[0], U[2] - U[0], V[1] - V[0], V[2] - V[0]
+    qc = Z[0] - Z[1] - Z[2] + Z[3]
+    ku0, kv0 = np.floor(np.minimum.reduce(U)), np.floor(np.minimum.reduce(V))
+    ku = int(np.nanmax(np.ceil(np.maximum.reduce(U)) - ku0)) + 1 if n else 1
+    kv = int(np.nanmax(np.ceil(np.maximum.reduce(V)) - kv0)) + 1 if n else 1
+    for i in range(ku):
+        kc = np.clip(ku0 + i, 0, max(w - 2, 0)).astype(np.intp)
+        c1 = np.minimum(kc + 1, w - 1)
+        for j in range(kv):
+            kr = np.clip(kv0 + j, 0, max(h - 2, 0)).astype(np.intp)
+            r1 = np.minimum(kr + 1, h - 1)
+            v00, v10, v01, v11 = data[kr, kc], data[kr, c1], data[r1, kc], data[r1, c1]
+            be, ga, de = v10 - v00, v01 - v00, v00 - v10 - v01 + v11
+            u0, w0 = U[0] - kc, V[0] - kr
+            g1 = be * au + ga * av + de * (au * w0 + av * u0) - (Z[1] - Z[0])
+            g2 = be * bu + ga * bv + de * (bu * w0 + bv * u0) - (Z[2] - Z[0])
+            h11, h22 = 2 * de * au * av, 2 * de * bu * bv
+            h12 = de * (au * bv + bu * av) - qc
+            det = h11 * h22 - h12 * h12
+            with np.errstate(divide="ignore", invalid="ignore"):
+                ss = (-g1 * h22 + g2 * h12) / det
+                tt = (-g2 * h11 + g1 * h12) / det
+            inside = np.isfinite(ss) & np.isfinite(tt) & (ss >= 0) & (ss <= 1) & (tt >= 0) & (tt <= 1)
+            ss, tt = np.where(inside, ss, 0.0), np.where(inside, tt, 0.0)
+            best = np.maximum(best, excess(ss, tt))
+    return best
+
+
+def _resample(src: Any, frame: LocalFrame, target: tuple, nodata, unit_m: float, path: Any,
+              fail) -> np.ndarray:
+    """The file's heights (its units) on the target grid ``(x0, y0, nx, ny, spacing)`` of
+    the local frame as an upper envelope (:func:`_envelope`): ``(ny, nx)``, rows south to
+    north, NaN where there is no data (nodata cells filled with ``nodata`` first unless it
+    is ``"error"``)."""
+    data, wt = _read_window(src, frame, target, unit_m, path, fail)
+    if nodata != "error":
+        data = np.where(np.isnan(data), float(nodata), data)
+    return _envelope(data, wt, frame, src.crs, target)
 
 
 def _fmt(b: tuple) -> str:

@@ -1,0 +1,251 @@
+"""GeoTIFF terrain as the certified model sees it, against the raster itself: heights relative
+to ``[origin] alt``, an upper envelope of the file's bilinear surface (north-up, rotated,
+turned, south-up, coarse), and one clear line for rasters the loader cannot use.
+
+The reference surface is computed here with numpy from the file's pixels and transform
+(GDAL's convention: bilinear between pixel centres in the file's CRS), independently of
+``uavjax.geo.raster``."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+import pyproj
+import pytest
+import rasterio
+from affine import Affine
+from test_geo import ORIGIN, base_doc, write_doc, write_tif
+
+from uavjax import scenarios
+from uavjax.export import local_to_geodetic
+from uavjax.geo.frame import frame
+from uavjax.geo.raster import MAX_GRID_NODES
+from uavjax.scenarios import ScenarioError
+from uavjax.terrain import height
+
+ROOT = Path(__file__).resolve().parents[1]
+D = 1 / 1200  # 3 arc-seconds
+# float32 leaves the model's node positions and heights about 0.5 mm off (km units, 10 km
+# box, 1 km heights); times slopes of up to ~3 on the rough rasters below, a few mm.
+TOL_M = 0.005
+
+
+def source_surface(tif: Path, fr, x, y) -> np.ndarray:
+    """The file's own surface (metres) at local points ``(x, y)`` (km): bilinear between
+    pixel centres, in its CRS."""
+    with rasterio.open(tif) as src:
+        z = src.read(1).astype(np.float64)
+        t, crs = src.transform, src.crs
+    tr = pyproj.Transformer.from_crs(fr.crs, pyproj.CRS.from_wkt(crs.to_wkt()), always_xy=True)
+    sx, sy = tr.transform(np.asarray(x) * 1000.0, np.asarray(y) * 1000.0)
+    inv = ~t
+    u = inv.a * sx + inv.b * sy + inv.c - 0.5
+    v = inv.d * sx + inv.e * sy + inv.f - 0.5
+    i, j = np.floor(v).astype(int), np.floor(u).astype(int)
+    assert i.min() >= 0 and j.min() >= 0 and i.max() < z.shape[0] - 1 and j.max() < z.shape[1] - 1
+    a, b = u - j, v - i
+    return ((z[i, j] * (1 - a) + z[i, j + 1] * a) * (1 - b)
+            + (z[i + 1, j] * (1 - a) + z[i + 1, j + 1] * a) * b)
+
+
+def model_m(sc, x, y) -> np.ndarray:
+    """The model's ground as an altitude in metres (``origin.alt + z``, what is exported)."""
+    return np.asarray(height(np.asarray(x, np.float32), np.asarray(y, np.float32), sc.terrain),
+                      np.float64) * 1000.0 + sc.origin[2]
+
+
+def rough(shape, seed=0):
+    """Heights with relief at every scale down to one pixel: 300..900 m."""
+    rng = np.random.default_rng(seed)
+    r, c = np.mgrid[0:shape[0], 0:shape[1]]
+    return 600.0 + 150.0 * np.sin(c / 9.0) * np.cos(r / 7.0) + rng.uniform(-150.0, 150.0, shape)
+
+
+def box_points(n=20000, seed=1):
+    rng = np.random.default_rng(seed)
+    return rng.uniform(0.0, 9.0, n), rng.uniform(0.0, 9.0, n)
+
+
+def lonlat_tif(path, z=None, south_up=False):
+    """A 3 arc-second EPSG:4326 raster over the test box (180 x 144 pixels)."""
+    lon0, lat0 = -84.32, 36.6
+    z = rough((144, 180)) if z is None else z
+    if south_up:  # row 0 is the southern edge; e > 0
+        t = Affine(D, 0.0, lon0, 0.0, D, lat0 - D * z.shape[0])
+        return write_tif(path, z[::-1], t, "EPSG:4326")
+    return write_tif(path, z, Affine(D, 0.0, lon0, 0.0, -D, lat0), "EPSG:4326")
+
+
+def load(tmp_path, tif_name="dem.tif", toml="m.toml", **terrain):
+    return scenarios.load(write_doc(tmp_path, base_doc(terrain={"type": "geotiff", "file": tif_name, **terrain}), toml))
+
+
+def one_line(tmp_path, doc, pattern):
+    with pytest.raises(ScenarioError, match=pattern) as e:
+        scenarios.load(write_doc(tmp_path, doc))
+    msg = str(e.value)
+    assert "\n" not in msg and str(tmp_path / "m.toml") in msg
+    return msg
+
+
+# --------------------------------------------------------------------------- origin altitude
+
+
+def test_ground_is_elevation_minus_origin_alt(tmp_path):
+    # A raster aligned with the frame (so the model is the file's surface): with a non-zero
+    # [origin] alt, origin.alt + z of the ground must give the DEM's elevation back, and so
+    # must the exporters' altitude of a point on the ground.
+    fr = frame(ORIGIN, "km")
+    res = 0.1
+    xs = np.arange(-1.0, 10.0 + 1e-9, res)
+    z = rough((xs.size, xs.size), seed=3)
+    t = Affine(res * 1000, 0.0, (xs[0] - res / 2) * 1000, 0.0, -res * 1000, (xs[-1] + res / 2) * 1000)
+    tif = write_tif(tmp_path / "dem.tif", z, t, fr.crs)
+    x, y = box_points(2000)
+    ref = source_surface(tif, fr, x, y)
+    ground = {}
+    for alt in (0.0, 250.0, -40.0):
+        doc = base_doc(terrain={"type": "geotiff", "file": "dem.tif", "resolution": res},
+                       origin={"lat": ORIGIN[0], "lon": ORIGIN[1], "alt": alt})
+        doc["path"]["start"][2], doc["path"]["end"][2] = 1.0, 1.0
+        sc = scenarios.load(write_doc(tmp_path, doc))
+        assert sc.origin[2] == alt
+        np.testing.assert_allclose(model_m(sc, x, y), ref, atol=TOL_M)
+        ground[alt] = np.asarray(sc.terrain.z, np.float64)
+        zl = np.asarray(height(x, y, sc.terrain), np.float64)
+        _, _, alt_out = local_to_geodetic(np.c_[x, y, zl], sc.origin, "km")
+        np.testing.assert_allclose(alt_out, ref, atol=TOL_M)
+    # The shift is the origin's altitude itself, in km, at every node.
+    np.testing.assert_allclose(ground[250.0], ground[0.0] - 0.25, atol=1e-6)
+    np.testing.assert_allclose(ground[-40.0], ground[0.0] + 0.04, atol=1e-6)
+
+
+def test_matplotlib_dem_is_relative_to_origin_alt_xyz_is_local(tmp_path):
+    # matplotlib's DEM holds elevations above sea level, so it moves with origin.alt like a
+    # GeoTIFF; an "xyz" grid is in local coordinates already and stays put.
+    text = (ROOT / "examples" / "jacksboro.toml").read_text()
+    assert "alt = 0.0" in text and 'file = "jacksboro_dem.npz"' in text
+    (tmp_path / "jacksboro_dem.npz").write_bytes((ROOT / "examples" / "jacksboro_dem.npz").read_bytes())
+    mpl = text.replace('file = "jacksboro_dem.npz"', 'file = "matplotlib:jacksboro_fault_dem.npz"')
+    mpl = mpl.replace('format = "xyz"', 'format = "matplotlib"')
+    z = {}
+    for name, body in (("xyz0", text), ("xyz1", text.replace("alt = 0.0", "alt = 100.0")),
+                       ("mpl0", mpl), ("mpl1", mpl.replace("alt = 0.0", "alt = 100.0"))):
+        (tmp_path / f"{name}.toml").write_text(body)
+        z[name] = np.asarray(scenarios.load(tmp_path / f"{name}.toml").terrain.z, np.float64)
+    np.testing.assert_array_equal(z["xyz1"], z["xyz0"])
+    np.testing.assert_allclose(z["mpl1"], z["mpl0"] - 0.1, atol=1e-6)
+    np.testing.assert_allclose(z["mpl0"], z["xyz0"], atol=1e-6)
+
+
+# --------------------------------------------------------------------------- upper envelope
+
+
+def _assert_envelope(sc, tif, fr):
+    """The model never below the file's surface at 20000 random points of the box; and the
+    points show that a plain bilinear resample would have been below it (the test bites)."""
+    x, y = box_points()
+    ref = source_surface(tif, fr, x, y)
+    got = model_m(sc, x, y)
+    assert np.min(got - ref) >= -TOL_M, f"model below the DEM by {-np.min(got - ref):.4f} m"
+    # The plain resample: the file's surface sampled at the model's nodes, bilinear between.
+    gx, gy = np.asarray(sc.terrain.x, np.float64), np.asarray(sc.terrain.y, np.float64)
+    X, Y = np.meshgrid(gx, gy)
+    nodes = source_surface(tif, fr, X.ravel(), Y.ravel()).reshape(X.shape)
+    i = np.clip(np.searchsorted(gx, x) - 1, 0, gx.size - 2)
+    j = np.clip(np.searchsorted(gy, y) - 1, 0, gy.size - 2)
+    a, b = (x - gx[i]) / (gx[i + 1] - gx[i]), (y - gy[j]) / (gy[j + 1] - gy[j])
+    plain = (nodes[j, i] * (1 - a) + nodes[j, i + 1] * a) * (1 - b) + (nodes[j + 1, i] * (1 - a) + nodes[j + 1, i + 1] * a) * b
+    assert np.min(plain - ref) < -20.0
+
+
+def test_envelope_lon_lat_raster(tmp_path):
+    fr = frame(ORIGIN, "km")
+    tif = lonlat_tif(tmp_path / "dem.tif")
+    _assert_envelope(load(tmp_path), tif, fr)
+
+
+def test_envelope_coarse_resolution(tmp_path):
+    fr = frame(ORIGIN, "km")
+    tif = lonlat_tif(tmp_path / "dem.tif")
+    _assert_envelope(load(tmp_path, resolution=0.25), tif, fr)
+
+
+def test_envelope_rotated_raster(tmp_path):
+    # 90 m pixels turned by 20 degrees in the frame's own CRS, centred on the box.
+    fr = frame(ORIGIN, "km")
+    n, px = 200, 90.0
+    rot = Affine.rotation(20.0) @ Affine.scale(px, -px)
+    cx, cy = rot.a * n / 2 + rot.b * n / 2, rot.d * n / 2 + rot.e * n / 2
+    t = Affine.translation(4500.0 - cx, 4500.0 - cy) @ rot
+    tif = write_tif(tmp_path / "dem.tif", rough((n, n), seed=5), t, fr.crs)
+    _assert_envelope(load(tmp_path), tif, fr)
+
+
+def test_plane_is_kept_exactly(tmp_path):
+    # The envelope adds nothing where the file is a plane of the local frame.
+    fr = frame(ORIGIN, "km")
+    lon = -84.32 + D * (np.arange(180) + 0.5)
+    lat = 36.6 - D * (np.arange(144) + 0.5)
+    LON, LAT = np.meshgrid(lon, lat)
+    loc = fr.to_local(LAT, LON)
+    tif = lonlat_tif(tmp_path / "dem.tif", z=300.0 + 20.0 * loc[..., 0] - 7.0 * loc[..., 1])
+    sc = load(tmp_path)
+    x, y = box_points(2000)
+    np.testing.assert_allclose(model_m(sc, x, y), source_surface(tif, fr, x, y), atol=0.02)
+
+
+# --------------------------------------------------------------------------- orientations
+
+
+def test_south_up_and_turned_rasters_equal_north_up(tmp_path):
+    # The same heights stored south-up (e > 0) and turned by 90 degrees (a = e = 0, pixel
+    # vectors swapped): the same terrain as the north-up file, node for node, at the same
+    # default spacing (the file's pixel, ~74 m east-west here).
+    z = rough((144, 180), seed=7)
+    lonlat_tif(tmp_path / "north.tif", z)
+    lonlat_tif(tmp_path / "south.tif", z, south_up=True)
+    # Turned: row r of the new file is column r of the north-up one, x = lon0 + D row.
+    write_tif(tmp_path / "turned.tif", np.ascontiguousarray(z.T), Affine(0.0, D, -84.32, -D, 0.0, 36.6), "EPSG:4326")
+    north = load(tmp_path, "north.tif", "n.toml")
+    dx = float(np.diff(np.asarray(north.terrain.x))[0])
+    assert 0.070 < dx < 0.078
+    for name in ("south.tif", "turned.tif"):
+        other = load(tmp_path, name, "o.toml")
+        assert np.asarray(other.terrain.z).shape == np.asarray(north.terrain.z).shape
+        np.testing.assert_array_equal(np.asarray(other.terrain.x), np.asarray(north.terrain.x))
+        np.testing.assert_allclose(np.asarray(other.terrain.z), np.asarray(north.terrain.z), atol=1e-6)
+
+
+# --------------------------------------------------------------------------- refusals
+
+
+def test_tiny_resolution_refused_with_grid_size(tmp_path):
+    lonlat_tif(tmp_path / "dem.tif")
+    msg = one_line(tmp_path, base_doc(terrain={"type": "geotiff", "file": "dem.tif", "resolution": 1e-5}),
+                   r"terrain.resolution: a spacing of 1e-05 km would make a grid of .* nodes")
+    assert f"above the limit of {MAX_GRID_NODES:,}" in msg
+    # 9.4 km (box and margin) / 1e-5 km per axis: some 8.8e11 nodes, named in the message.
+    size = float(msg.split(" = ")[1].split(" nodes")[0])
+    assert 5e11 < size < 2e12
+
+
+def test_untagged_void_refused(tmp_path):
+    z = rough((144, 180))
+    z[60:64, 80:90] = -32768.0
+    lonlat_tif(tmp_path / "dem.tif", z)
+    one_line(tmp_path, base_doc(), r"terrain.file: GeoTIFF .*dem.tif' has 40 cells of height -32768 .* no nodata tag")
+    # Tagged, the same cells are nodata: an error naming terrain.nodata, or filled.
+    write_tif(tmp_path / "dem.tif", z, Affine(D, 0.0, -84.32, 0.0, -D, 36.6), "EPSG:4326", nodata=-32768.0)
+    one_line(tmp_path, base_doc(), r"terrain.nodata: GeoTIFF .* nodata cells under the mission box")
+    sc = load(tmp_path, nodata=500.0)
+    assert float(np.asarray(sc.terrain.z).min()) > 0.2
+
+
+def test_raster_not_covering_the_box_refused(tmp_path):
+    # A turned raster whose footprint misses the eastern part of the box: refused by the box
+    # check (in pixel coordinates), not left to nodata or a crash.
+    z = rough((144, 100))
+    write_tif(tmp_path / "dem.tif", np.ascontiguousarray(z.T), Affine(0.0, D, -84.32, -D, 0.0, 36.55), "EPSG:4326")
+    one_line(tmp_path, base_doc(), r"bounds: the mission box \(with its margin\) covers x -84.3.* outside the raster")
