@@ -171,16 +171,74 @@ def _circle_ring(cx: float, cy: float, r: float, n: int) -> np.ndarray:
 # --------------------------------------------------------------------------- writers
 
 
+# --------------------------------------------------------------------------- antimeridian
+#
+# Positions come out of the frame with longitudes in -180..180, so a path or zone that crosses
+# the antimeridian jumps from 179.99 to -179.99, and a reader draws a line round the world.
+# RFC 7946 section 3.1.9: such a geometry SHOULD be cut in two at the antimeridian, so that
+# neither part crosses it. Continuous longitudes (180.01) would keep one part, but the RFC
+# names cutting as the interoperable form and readers that assume -180..180 (databases,
+# validators, geodesic tools) read every cut part right. Geometries that do not cross are
+# written exactly as before.
+
+
+def _sheet(u: np.ndarray) -> np.ndarray:
+    """Which copy of the -180..180 strip a continuous longitude lies in (180 starts copy 1)."""
+    return np.floor((np.asarray(u) + 180.0) / 360.0).astype(np.int64)
+
+
+def _split_line(lon, lat, alt) -> list[list[list[float]]]:
+    """A path's ``[lon, lat, alt]`` positions, cut where it crosses the antimeridian: one list
+    of positions per part, longitudes in -180..180. The cut points are interpolated linearly
+    in longitude and latitude, the straight line GeoJSON draws between the two waypoints."""
+    u = np.unwrap(np.asarray(lon, np.float64), period=360.0)
+    lat, alt = np.asarray(lat, np.float64), np.asarray(alt, np.float64)
+    w = _sheet(u)
+    parts, cur = [], [[float(u[0] - 360 * w[0]), float(lat[0]), float(alt[0])]]
+    for i in range(1, len(u)):
+        for b in range(min(w[i - 1], w[i]) + 1, max(w[i - 1], w[i]) + 1):
+            x = -180.0 + 360.0 * b  # the antimeridian between sheet b - 1 and sheet b
+            t = (x - u[i - 1]) / (u[i] - u[i - 1])
+            la, al = lat[i - 1] + t * (lat[i] - lat[i - 1]), alt[i - 1] + t * (alt[i] - alt[i - 1])
+            east = w[i] > w[i - 1]
+            cur.append([180.0 if east else -180.0, float(la), float(al)])
+            parts.append(cur)
+            cur = [[-180.0 if east else 180.0, float(la), float(al)]]
+        pos = [float(u[i] - 360 * w[i]), float(lat[i]), float(alt[i])]
+        if pos != cur[-1]:
+            cur.append(pos)
+    parts.append(cur)
+    return [q for q in parts if len(q) >= 2]
+
+
+def _split_ring(rlon, rlat) -> list[np.ndarray]:
+    """A closed ring's parts, cut at the antimeridian: closed counter-clockwise ``(n, 2)``
+    rings of ``[lon, lat]``, longitudes in -180..180 (the ring itself when it does not cross)."""
+    u = np.unwrap(np.asarray(rlon, np.float64), period=360.0)
+    lat = np.asarray(rlat, np.float64)
+    w = _sheet(u)
+    if (w == w[0]).all():
+        return [np.c_[u - 360.0 * w[0], lat]]
+    from shapely.geometry import Polygon, box
+    from shapely.geometry.polygon import orient
+
+    poly = Polygon(np.c_[u, lat])
+    out = []
+    for k in range(int(w.min()), int(w.max()) + 1):
+        piece = poly.intersection(box(-180.0 + 360.0 * k, -90.0, 180.0 + 360.0 * k, 90.0))
+        for g in getattr(piece, "geoms", [piece]):
+            if g.geom_type == "Polygon" and g.area > 0:
+                out.append(np.asarray(orient(g, 1.0).exterior.coords) - [360.0 * k, 0.0])
+    return out
+
+
 def _polygon_feature(rlon, rlat, properties: dict) -> dict:
-    """A GeoJSON ``Polygon`` feature from one ring's longitudes and latitudes."""
-    return {
-        "type": "Feature",
-        "geometry": {
-            "type": "Polygon",
-            "coordinates": [[[float(a), float(b)] for a, b in zip(rlon, rlat, strict=True)]],
-        },
-        "properties": properties,
-    }
+    """A GeoJSON ``Polygon`` feature from one closed ring's longitudes and latitudes (a
+    ``MultiPolygon`` of its parts when it crosses the antimeridian)."""
+    rings = [[[[float(a), float(b)] for a, b in r]] for r in _split_ring(rlon, rlat)]
+    geometry = ({"type": "Polygon", "coordinates": rings[0]} if len(rings) == 1
+                else {"type": "MultiPolygon", "coordinates": rings})
+    return {"type": "Feature", "geometry": geometry, "properties": properties}
 
 
 def _geojson_zones(scenario: Any, org, circle_vertices: int) -> list[dict]:
@@ -260,10 +318,12 @@ def export_geojson(
     """Write a GeoJSON (RFC 7946) FeatureCollection.
 
     Features: first the path as a ``LineString`` of ``[lon, lat, alt_m]`` positions in
-    waypoint order (start first), then each no-fly circle as a ``Polygon`` whose exterior ring
+    waypoint order (start first; a path that crosses the antimeridian is a
+    ``MultiLineString`` cut there, RFC 7946 section 3.1.9, each cut point in both parts), then each no-fly circle as a ``Polygon`` whose exterior ring
     is the ``circle_vertices``-gon circumscribing the circle in the local plane
     (counter-clockwise, closed: ``circle_vertices + 1`` positions, ``[lon, lat]``), then each
-    polygon zone (its vertices, counter-clockwise, closed). The path's properties carry
+    polygon zone (its vertices, counter-clockwise, closed); a zone that crosses the
+    antimeridian is a ``MultiPolygon`` of its parts on either side. The path's properties carry
     the scenario name, the origin, the units and, if given, ``warning`` and ``properties``.
 
     Returns the file name.
@@ -272,6 +332,7 @@ def export_geojson(
     org, origin_warning = _origin_of(scenario, origin)
     warning = _join_warnings(warning, origin_warning)
     lat, lon, alt = local_to_geodetic(p, org, scenario.units)
+    parts = _split_line(lon, lat, alt)
     props: dict[str, Any] = {
         "name": "path",
         "scenario": scenario.name,
@@ -286,10 +347,10 @@ def export_geojson(
     features = [
         {
             "type": "Feature",
-            "geometry": {
-                "type": "LineString",
-                "coordinates": [[float(a), float(b), float(c)] for a, b, c in zip(lon, lat, alt, strict=True)],
-            },
+            "geometry": (
+                {"type": "LineString", "coordinates": parts[0]} if len(parts) == 1
+                else {"type": "MultiLineString", "coordinates": parts}
+            ),
             "properties": props,
         }
     ]

@@ -280,6 +280,12 @@ class _GeoInput:
             return fn(*args)
         except GeoError as e:
             raise ScenarioError(f"{self.f.path}: {e}") from None
+        except RuntimeError as e:
+            # pyproj's ProjError is a RuntimeError: the geo code turns the ones it expects into
+            # GeoErrors naming the field; one that escapes still gets one line, not a traceback.
+            if not type(e).__module__.startswith("pyproj"):
+                raise
+            raise ScenarioError(f"{self.f.path}: (geo): PROJ cannot convert the coordinates ({_cut(str(e), 120)})") from None
 
     def _frame(self, field: str):
         if self.frame is None:

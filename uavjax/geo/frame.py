@@ -27,7 +27,7 @@ import numpy as np
 
 from uavjax.geo import GeoError, require
 
-__all__ = ["LocalFrame", "frame", "parse_crs", "UNIT_METRES", "scale_error"]
+__all__ = ["LocalFrame", "frame", "parse_crs", "UNIT_METRES", "ORIGIN_LAT_LIMIT", "scale_error"]
 
 UNIT_METRES = {"km": 1000.0, "m": 1.0}
 
@@ -39,21 +39,49 @@ def scale_error(easting_m: float) -> float:
 
 
 def parse_crs(text: Any, field: str = "crs") -> Any:
-    """A :class:`pyproj.CRS` from a user string; :class:`GeoError` naming ``field`` if PROJ does
-    not know it."""
+    """A horizontal :class:`pyproj.CRS` from a user string; :class:`GeoError` naming ``field``
+    if PROJ does not know it, if it is not horizontal, or if it cannot reach WGS84.
+
+    Horizontal means a 2-D geographic CRS (longitude, latitude) or a projected one: the file
+    gives two coordinates per point and its own heights in ``units``, so a vertical CRS (its
+    one axis read as east and north), a geocentric, 3-D or compound CRS would give positions
+    that look plausible and are wrong. A CRS of another body (``+R=1``) has no transformation
+    to WGS84; PROJ would only say so when the first point is converted."""
     pyproj = require("pyproj", f"{field} (a coordinate reference system)")
     try:
-        return pyproj.CRS.from_user_input(text)
+        crs = pyproj.CRS.from_user_input(text)
     except pyproj.exceptions.CRSError:
         raise GeoError(f"{field}: PROJ does not know the coordinate reference system {text!r}") from None
+    base = crs.source_crs if crs.is_bound and crs.source_crs is not None else crs
+    two_d_geographic = base.is_geographic and len(base.axis_info) == 2
+    if base.is_compound or not (two_d_geographic or base.is_projected):
+        raise GeoError(
+            f"{field}: {text!r} is a {crs.type_name}, not a horizontal CRS; give a 2-D geographic "
+            "(e.g. 'EPSG:4326') or a projected CRS (heights are z in the scenario's units)"
+        )
+    try:
+        pyproj.Transformer.from_crs(crs, "EPSG:4326", always_xy=True)
+    except pyproj.exceptions.ProjError as e:
+        raise GeoError(f"{field}: PROJ cannot convert {text!r} to WGS84 ({_cut(str(e))})") from None
+    return crs
+
+
+def _cut(text: str, limit: int = 160) -> str:
+    return text if len(text) <= limit else text[: limit - 3] + "..."
+
+
+#: The latitudes an origin may have: at the poles east and north are undefined.
+ORIGIN_LAT_LIMIT = 89.0
 
 
 def _check_origin(origin: Sequence[float]) -> tuple[float, float, float]:
     if origin is None or len(origin) != 3:
-        raise ValueError(f"origin must be (lat_deg, lon_deg, alt_m), got {origin!r}")
+        raise GeoError(f"origin must be (lat_deg, lon_deg, alt_m), got {origin!r}")
     lat, lon, alt = (float(v) for v in origin)
-    if not (-89.0 <= lat <= 89.0) or not (-180.0 <= lon <= 180.0) or not math.isfinite(alt):
-        raise ValueError(
+    lim = ORIGIN_LAT_LIMIT
+    if not (-lim <= lat <= lim) or not (-180.0 <= lon <= 180.0) or not math.isfinite(alt):
+        # A GeoError (a ValueError) so that a scenario file's loader reports it with the file.
+        raise GeoError(
             f"origin latitude must lie in [-89, 89] and longitude in [-180, 180], got {origin!r}"
         )
     return lat, lon, alt
@@ -105,7 +133,11 @@ class LocalFrame:
         """Coordinates ``(xs, ys)`` of ``crs`` (in its axis order east/north, i.e. lon/lat
         for geographic CRSs) -> local horizontal ``(x, y)`` in ``units``."""
         pyproj = require("pyproj", "coordinate conversion")
-        t = pyproj.Transformer.from_crs(crs, self.crs, always_xy=True)
+        try:
+            t = pyproj.Transformer.from_crs(crs, self.crs, always_xy=True)
+        except pyproj.exceptions.ProjError as e:  # e.g. a CRS of another celestial body
+            name = getattr(crs, "name", None) or str(crs)  # a pyproj or a rasterio CRS
+            raise GeoError(f"PROJ cannot convert from {name!r} to the local frame ({_cut(str(e))})") from None
         x, y = _transform(t, np.asarray(xs, np.float64), np.asarray(ys, np.float64))
         return np.asarray(x) / self.scale, np.asarray(y) / self.scale
 

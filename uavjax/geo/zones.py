@@ -3,11 +3,13 @@
 A ``zones_file`` is a FeatureCollection (or a single Feature) in WGS84 longitude/latitude (an
 old-style ``"crs"`` member naming another CRS is honoured). Each feature is one of:
 
-* ``Point`` with a ``radius_m`` property (metres, > 0): a circle, as the scenario's
+* ``Point`` with a ``radius_m`` property (metres, in (0, 1e9]): a circle, as the scenario's
   ``zones`` table gives them;
 * ``Polygon``: its exterior ring (holes are refused: a zone with an allowed island inside is
-  not a no-fly zone this model represents); each vertex is converted to the local frame and
-  the edges between them are straight there;
+  not a no-fly zone this model represents). Its edges are straight in the file's coordinates
+  (longitude/latitude), which are curves in the local frame (a 134 km edge along a parallel
+  at 36.6 deg bows 262 m off its chord), so each edge is densified in those coordinates until
+  the local ring is within :data:`CHORD_TOLERANCE_M` of the true edge;
 * ``MultiPolygon``: one polygon zone per part.
 
 Every polygon must be valid (shapely's ``is_valid``: no self-intersection, at least three
@@ -25,7 +27,7 @@ import numpy as np
 from uavjax.geo import GeoError, require
 from uavjax.geo.frame import LocalFrame, parse_crs
 
-__all__ = ["ZoneSet", "load_zones", "point_in_polygon"]
+__all__ = ["ZoneSet", "load_zones", "point_in_polygon", "densify", "CHORD_TOLERANCE_M", "MAX_ADDED_VERTICES"]
 
 
 def point_in_polygon(x: float, y: float, poly: np.ndarray) -> bool:
@@ -49,6 +51,14 @@ class ZoneSet:
         self.circles, self.polygons, self.names = circles, polygons, names
 
 
+#: Largest distance (metres) between a zone's true edge and the ring the model is given. 0.5 m
+#: is below what a GNSS fix, a published boundary or the autopilot's tracking resolves, and
+#: keeps the number of vertices low: the model's cost grows with them.
+CHORD_TOLERANCE_M = 0.5
+#: Most vertices densification may add to one ring; a ring that needs more is refused.
+MAX_ADDED_VERTICES = 1000
+
+
 def _ring_ccw(ring: np.ndarray) -> np.ndarray:
     """Drop the closing vertex; orient counter-clockwise (positive shoelace area)."""
     r = ring[:-1] if np.array_equal(ring[0], ring[-1]) else ring
@@ -56,45 +66,155 @@ def _ring_ccw(ring: np.ndarray) -> np.ndarray:
     return r if area > 0 else r[::-1]
 
 
-def load_zones(path: Any, frame: LocalFrame, fail: Callable[[str, str], Exception]) -> ZoneSet:
-    """Read ``path`` (GeoJSON) into a :class:`ZoneSet` in ``frame``'s coordinates."""
-    shapely = require("shapely", "zones_file (GeoJSON no-fly zones)")
-    from shapely.geometry import shape
-    from shapely.validation import explain_validity
+class _TooManyVertices(Exception):
+    pass
 
+
+def _chord_gap(p: np.ndarray, a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """Distance from points ``p`` to the segments ``a -> b`` (rows paired)."""
+    ab = b - a
+    t = np.clip(((p - a) * ab).sum(-1) / np.maximum((ab**2).sum(-1), 1e-300), 0.0, 1.0)
+    return np.hypot(*(a + t[:, None] * ab - p).T)
+
+
+def densify(ring: np.ndarray, project: Callable, tol: float, max_added: int) -> np.ndarray:
+    """The closed ring ``ring`` ``(n + 1, 2)`` of source coordinates, its edges straight in
+    those coordinates (RFC 7946: straight in longitude/latitude), as a ring of the local
+    frame whose straight edges stay within ``tol`` of the projected true edges.
+
+    ``project(xs, ys) -> (x, y)`` maps source coordinates to the local frame in metres. Each
+    edge is cut into ``k`` equal parts (in source coordinates); the projected points at 1/4,
+    1/2 and 3/4 of every part must lie within ``tol`` of that part's chord, else ``k`` grows
+    (a chord's error falls as ``1 / k^2``) and the test repeats. Three points, not only the
+    midpoint, so that an edge whose image bends both ways is not passed by a straight middle.
+    Raises :class:`_TooManyVertices` before projecting more than ``max_added`` new vertices.
+    Returns the closed local ring (metres), the file's vertices among its vertices."""
+    a, b = ring[:-1], ring[1:]
+    k = np.ones(len(a), np.int64)
+    for _ in range(64):
+        if int(k.sum()) - len(a) > max_added:
+            raise _TooManyVertices(int(k.sum()) - len(a))
+        edge = np.repeat(np.arange(len(a)), k)
+        j = np.concatenate([np.arange(n) for n in k])
+        # Fractions along each edge: each part's start, then its 1/4, 1/2, 3/4 points.
+        f = (j[:, None] + np.array([0.0, 0.25, 0.5, 0.75])) / k[edge][:, None]
+        src = a[edge][:, None] + f[..., None] * (b - a)[edge][:, None]
+        x, y = project(src[..., 0].ravel(), src[..., 1].ravel())
+        q = np.stack([x, y], -1).reshape(len(edge), 4, 2)
+        ends = np.concatenate([q[:, 0], q[:1, 0]])  # each part's start, then the ring's first
+        gap = np.max([_chord_gap(q[:, m], ends[:-1], ends[1:]) for m in (1, 2, 3)], axis=0)
+        worst = np.zeros(len(a))
+        np.maximum.at(worst, edge, gap)
+        bad = worst > tol
+        if not bad.any():
+            return ends
+        grow = np.ceil(k * np.sqrt(worst / tol) * 1.05).astype(np.int64)
+        k = np.where(bad, np.maximum(2 * k, grow), k)
+    raise _TooManyVertices(int(k.sum()) - len(a))  # pragma: no cover - k doubles each pass
+
+
+def _quote(value: Any, limit: int = 60) -> str:
+    text = repr(value)
+    return text if len(text) <= limit else text[: limit - 3] + "..."
+
+
+def _read_json(path: Any, fail: Callable[[str, str], Exception]) -> Any:
     try:
-        with open(path, encoding="utf-8") as fh:
-            doc = json.load(fh)
-    except (OSError, json.JSONDecodeError) as e:
+        with open(path, "rb") as fh:
+            raw = fh.read()
+    except OSError as e:
+        raise fail("zones_file", f"cannot read {str(path)!r} ({e.strerror or e})") from None
+    try:
+        text = raw.decode("utf-8")
+    except UnicodeDecodeError as e:  # RFC 7946 (section 11) requires UTF-8
+        raise fail("zones_file", f"{str(path)!r} is not UTF-8 text (byte 0x{raw[e.start]:02x} at offset "
+                                 f"{e.start}); GeoJSON must be UTF-8 (RFC 7946)") from None
+    try:
+        return json.loads(text)
+    except json.JSONDecodeError as e:
         raise fail("zones_file", f"cannot read {str(path)!r} as GeoJSON ({e})") from None
+
+
+def _source_crs(doc: Any, path: Any, fail: Callable[[str, str], Exception]) -> Any:
+    """RFC 7946 has no ``crs`` member (WGS84 lon/lat); the 2008 form ``{"type": "name",
+    "properties": {"name": "<CRS>"}}`` is honoured. Any other ``crs`` is refused rather than
+    ignored: coordinates in another CRS read as lon/lat would put the zones elsewhere."""
     crs = "EPSG:4326"
-    if isinstance(doc, dict) and isinstance(doc.get("crs"), dict):
-        crs = doc["crs"].get("properties", {}).get("name", crs)
+    if isinstance(doc, dict) and "crs" in doc and doc["crs"] is not None:
+        c = doc["crs"]
+        props = c.get("properties") if isinstance(c, dict) else None
+        name = props.get("name") if isinstance(props, dict) else None
+        if not isinstance(name, str):
+            raise fail("zones_file", f"{str(path)!r}: member crs must be {{\"type\": \"name\", \"properties\": "
+                                     f"{{\"name\": \"<CRS>\"}}}} (or absent: WGS84 lon/lat), got {_quote(c)}")
+        crs = name
     try:
-        src_crs = parse_crs(crs, f"zones_file {str(path)!r} crs")
+        return parse_crs(crs, f"zones_file {str(path)!r} crs")
     except GeoError as e:
         raise fail("zones_file", str(e)) from None
+
+
+def load_zones(path: Any, frame: LocalFrame, fail: Callable[[str, str], Exception]) -> ZoneSet:
+    """Read ``path`` (GeoJSON) into a :class:`ZoneSet` in ``frame``'s coordinates.
+
+    Polygon edges are straight in the file's coordinates (RFC 7946), so each ring is
+    densified (:func:`densify`) until the local ring is within :data:`CHORD_TOLERANCE_M` of
+    the true edges; every problem is one ``fail("zones_file", ...)`` naming the file and the
+    feature."""
+    shapely = require("shapely", "zones_file (GeoJSON no-fly zones)")
+    from shapely.geometry import Polygon, shape
+    from shapely.validation import explain_validity
+
+    doc = _read_json(path, fail)
+    src_crs = _source_crs(doc, path, fail)
     if isinstance(doc, dict) and doc.get("type") == "Feature":
         feats = [doc]
     elif isinstance(doc, dict) and doc.get("type") == "FeatureCollection":
-        feats = doc.get("features", [])
+        feats = doc.get("features")
+        if not isinstance(feats, list):
+            raise fail("zones_file", f"{str(path)!r}: features must be an array of Features, got {_quote(feats)}")
     else:
         raise fail("zones_file", f"{str(path)!r} is not a GeoJSON Feature or FeatureCollection")
+    geographic = bool(src_crs.is_geographic)
     circles, polys, names = [], [], []
     for i, ft in enumerate(feats):
-        props = (ft.get("properties") or {}) if isinstance(ft, dict) else {}
-        label = f"feature {i}" + (f" ({props['name']!r})" if "name" in props else "")
+        if not isinstance(ft, dict):
+            raise fail("zones_file", f"zones_file {str(path)!r} feature {i}: not a GeoJSON Feature object, got {_quote(ft)}")
+        props = ft.get("properties")
+        props = {} if props is None else props
+        if not isinstance(props, dict):
+            raise fail("zones_file", f"zones_file {str(path)!r} feature {i}: properties must be an object or null, got {_quote(props)}")
+        label = f"feature {i}" + (f" ({_quote(props['name'])})" if "name" in props else "")
         where = f"zones_file {str(path)!r} {label}"
+        if ft.get("geometry") is None:
+            raise fail("zones_file", f"{where}: no geometry (null or missing)")
         try:
             geom = shape(ft["geometry"])
         except Exception as e:  # noqa: BLE001 - any malformed geometry, reported in one line
             raise fail("zones_file", f"{where}: malformed geometry ({e})") from None
+        if geom.is_empty:
+            # RFC 7946 lets a reader take empty coordinates as a null geometry; a no-fly zone
+            # with no place is more likely a broken export than an intended nothing.
+            raise fail("zones_file", f"{where}: empty {geom.geom_type} (no coordinates)")
+        coords = shapely.get_coordinates(geom)
+        if geographic and not (np.abs(coords[:, 1]) <= 90.0).all():
+            bad = coords[np.argmax(~(np.abs(coords[:, 1]) <= 90.0)), 1]
+            raise fail("zones_file", f"{where}: latitude {bad:g} is outside -90..90 (positions are [lon, lat])")
+
+        def project(xs, ys, where=where):
+            try:
+                x, y = frame.from_crs(src_crs, xs, ys)
+            except GeoError as e:
+                raise fail("zones_file", f"{where}: {e}") from None
+            return x * frame.scale, y * frame.scale
+
         if geom.geom_type == "Point":
             r = props.get("radius_m")
-            if isinstance(r, bool) or not isinstance(r, (int, float)) or not r > 0:
-                raise fail("zones_file", f"{where}: a Point zone needs a property radius_m > 0 (metres), got {r!r}")
-            x, y = frame.from_crs(src_crs, [geom.x], [geom.y])
-            circles.append((float(x[0]), float(y[0]), float(r) / frame.scale))
+            # Compared, not converted: NaN, infinity and a 400-digit integer all fail it.
+            if isinstance(r, bool) or not isinstance(r, (int, float)) or not 0 < r <= 1e9:
+                raise fail("zones_file", f"{where}: a Point zone needs a property radius_m in (0, 1e9] (metres), got {_quote(r)}")
+            x, y = project([geom.x], [geom.y])
+            circles.append((float(x[0]) / frame.scale, float(y[0]) / frame.scale, float(r) / frame.scale))
             continue
         if geom.geom_type not in ("Polygon", "MultiPolygon"):
             raise fail("zones_file", f"{where}: geometry {geom.geom_type} is not a zone (Point with radius_m, Polygon or MultiPolygon)")
@@ -102,11 +222,30 @@ def load_zones(path: Any, frame: LocalFrame, fail: Callable[[str, str], Exceptio
             raise fail("zones_file", f"{where}: invalid polygon: {explain_validity(geom)}")
         parts = list(geom.geoms) if geom.geom_type == "MultiPolygon" else [geom]
         for k, part in enumerate(parts):
+            pwhere = where + (f" part {k}" if len(parts) > 1 else "")
             if len(part.interiors):
-                raise fail("zones_file", f"{where}: polygon with a hole; give the zone without holes")
+                raise fail("zones_file", f"{pwhere}: polygon with a hole; give the zone without holes")
             ring = np.asarray(part.exterior.coords, np.float64)[:, :2]
-            x, y = frame.from_crs(src_crs, ring[:, 0], ring[:, 1])
-            polys.append(_ring_ccw(np.c_[x, y]))
+            if geographic:
+                jump = np.abs(np.diff(ring[:, 0]))
+                if (jump > 180.0).any():
+                    e = int(np.argmax(jump > 180.0))
+                    raise fail("zones_file", (
+                        f"{pwhere}: the edge from longitude {ring[e, 0]:g} to {ring[e + 1, 0]:g} spans more "
+                        "than 180 degrees; GeoJSON edges are straight in lon/lat, so it goes the long way "
+                        "round: write continuous longitudes (e.g. 180.2 for -179.8)"))
+            try:
+                local = densify(ring, project, CHORD_TOLERANCE_M, MAX_ADDED_VERTICES)
+            except _TooManyVertices as e:
+                raise fail("zones_file", (
+                    f"{pwhere}: following its edges within {CHORD_TOLERANCE_M:g} m in the local frame "
+                    f"needs more than {MAX_ADDED_VERTICES} added vertices ({e} at the last try): the zone "
+                    "is too large or too far from the origin for the local frame; clip it to the "
+                    "mission area or split it")) from None
+            local = local / frame.scale
+            shp = Polygon(local)
+            if not shp.is_valid:
+                raise fail("zones_file", f"{pwhere}: invalid polygon in the local frame: {explain_validity(shp)}")
+            polys.append(_ring_ccw(local))
             names.append(label + (f" part {k}" if len(parts) > 1 else ""))
-    del shapely
     return ZoneSet(circles, polys, names)

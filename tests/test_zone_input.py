@@ -1,0 +1,272 @@
+"""Zones, coordinate systems and export in geographic files: long GeoJSON edges followed in
+the local frame (checked against pyproj and shapely, not against the loader's own code), one
+line per bad zone file or crs, and GeoJSON across the antimeridian (RFC 7946, 3.1.9)."""
+
+from __future__ import annotations
+
+import json
+
+import numpy as np
+import pyproj
+import pytest
+from shapely.geometry import LineString, Point, Polygon
+from test_scenario_files import dumps
+
+from uavjax import export as E
+from uavjax import scenarios
+from uavjax.geo.zones import CHORD_TOLERANCE_M, MAX_ADDED_VERTICES
+from uavjax.polygons import unpack
+from uavjax.scenarios import ScenarioError
+
+GEOD = pyproj.Geod(ellps="WGS84")
+# The QA's big.geojson: a 134 x 98 km rectangle in lon/lat whose southern edge (lat 36.62)
+# crosses a 27 x 28 km mission box; projected vertex by vertex, that edge bows 262 m.
+BIG = [[-85.0, 36.62], [-83.5, 36.62], [-83.5, 37.5], [-85.0, 37.5], [-85.0, 36.62]]
+
+
+def lonlat_doc(start, end, lower, upper, **over):
+    doc = {
+        "name": "zones", "crs": "EPSG:4326",
+        "path": {"start": start, "end": end, "n_waypoints": 12},
+        "bounds": {"lower": lower, "upper": upper},
+        "limits": {"h_min": 0.1, "theta_max_deg": 60.0, "alpha_max_deg": 30.0, "l_min": 0.3,
+                   "l_max": 5.0},
+        "terrain": {"type": "peaks", "peaks": [{"h": 0.2, "o1": 0.0, "o2": 0.0, "L1": 100.0, "L2": 100.0}]},
+    }
+    doc.update(over)
+    return doc
+
+
+def mission(tmp_path, zones_text=None, start=(-84.25, 36.60, 0.5), **over):
+    """A lon/lat mission (the QA's big.toml box) with ``zones_text`` as its zones file."""
+    doc = lonlat_doc(list(start), [-84.35, 36.47, 0.6], [-84.4, 36.45, 0.0], [-84.1, 36.7, 3.0], **over)
+    if zones_text is not None:
+        zf = tmp_path / "z.geojson"
+        zf.write_bytes(zones_text if isinstance(zones_text, bytes) else zones_text.encode())
+        doc["zones_file"] = "z.geojson"
+    p = tmp_path / "m.toml"
+    p.write_text(dumps(doc))
+    return p
+
+
+def polygon_fc(ring, name="R-1"):
+    return json.dumps({"type": "FeatureCollection", "features": [
+        {"type": "Feature", "properties": {"name": name}, "geometry": {"type": "Polygon", "coordinates": [ring]}}]})
+
+
+def tmerc(origin):
+    """The frame's projection, built here from its published definition."""
+    lat0, lon0, _ = origin
+    return pyproj.Transformer.from_crs(
+        "EPSG:4326", f"+proj=tmerc +lat_0={lat0} +lon_0={lon0} +k_0=1 +x_0=0 +y_0=0 +datum=WGS84", always_xy=True)
+
+
+def true_boundary_m(ring, origin, n=2001):
+    """Points of the ring's true edges (straight in lon/lat, RFC 7946), projected, metres."""
+    t = np.linspace(0.0, 1.0, n)
+    ring = np.asarray(ring, float)
+    pts = np.concatenate([a + t[:, None] * (b - a) for a, b in zip(ring[:-1], ring[1:], strict=True)])
+    x, y = tmerc(origin).transform(pts[:, 0], pts[:, 1])
+    return np.c_[x, y]
+
+
+def test_long_lonlat_edges_are_followed_within_the_tolerance(tmp_path):
+    sc = scenarios.load(mission(tmp_path, polygon_fc(BIG)))
+    (ring,) = unpack(np.asarray(sc.poly_xy), np.asarray(sc.poly_n))
+    local = Polygon(np.asarray(ring, float) * 1000.0)  # km -> m
+    true = true_boundary_m(BIG, sc.origin)
+    # float32 km coordinates 100 km out round to ~4 mm: that much on top of the tolerance.
+    tol = CHORD_TOLERANCE_M + 0.01
+    # Every point of the true edge lies on or inside the model's zone, within the tolerance ...
+    gaps = np.array([local.exterior.distance(Point(p)) if not local.contains(Point(p)) else 0.0 for p in true])
+    assert gaps.max() <= tol
+    # ... and the model's zone is no fatter than that: its vertices lie on the true edge.
+    true_line = LineString(np.r_[true, true[:1]])
+    assert max(true_line.distance(Point(v)) for v in local.exterior.coords) <= tol
+    # The check has teeth: the chord between the file's own corners misses the edge by far.
+    corners = np.c_[tmerc(sc.origin).transform(*np.asarray(BIG).T)]
+    south = true[: len(true) // 4]
+    assert LineString(corners[:2]).distance(Point(south[len(south) // 2])) > 200.0
+    # Bounded: the densified ring stays small (chord error falls as 1/k^2).
+    assert 4 < len(ring) < 4 + 200
+
+
+def test_start_just_inside_a_long_edge_is_refused(tmp_path):
+    # 36.6212 is 133 m north of the edge at 36.62 (pyproj's geodesic): inside the true zone,
+    # but outside a zone drawn between the projected corners.
+    assert GEOD.inv(-84.25, 36.62, -84.25, 36.6212)[2] == pytest.approx(133.0, abs=1.0)
+    with pytest.raises(ScenarioError) as e:
+        scenarios.load(mission(tmp_path, polygon_fc(BIG), start=(-84.25, 36.6212, 0.5)))
+    assert str(e.value) == (f"{tmp_path / 'm.toml'}: path.start: lies inside the polygon no-fly zone "
+                            "feature 0 ('R-1') of zones_file 'z.geojson'")
+
+
+def test_a_ring_needing_too_many_vertices_is_one_line(tmp_path):
+    huge = [[-120.0, 10.0], [-50.0, 10.0], [-50.0, 60.0], [-120.0, 60.0], [-120.0, 10.0]]
+    with pytest.raises(ScenarioError) as e:
+        scenarios.load(mission(tmp_path, polygon_fc(huge, "huge")))
+    msg = str(e.value)
+    assert "\n" not in msg and "zones_file: zones_file" in msg and "feature 0 ('huge')" in msg
+    assert f"more than {MAX_ADDED_VERTICES} added vertices" in msg
+
+
+FEATURE = '{"type": "Feature", "properties": %s, "geometry": %s}'
+POINT = '{"type": "Point", "coordinates": [-84.3, 36.5]}'
+
+
+@pytest.mark.parametrize("text, where, what", [
+    ('{"type": "FeatureCollection", "features": [%s]}' % (FEATURE % ('{"name": "z0"}', '{"type": "Polygon", "coordinates": []}')),
+     "feature 0 ('z0')", "empty Polygon (no coordinates)"),
+    ('{"type": "FeatureCollection", "features": null}', "", "features must be an array of Features, got None"),
+    ('{"type": "FeatureCollection", "features": [%s]}' % (FEATURE % ("[1]", POINT)),
+     "feature 0", "properties must be an object or null, got [1]"),
+    ('{"type": "FeatureCollection", "crs": {"properties": "x"}, "features": []}', "", "member crs must be"),
+    ('{"type": "FeatureCollection", "crs": "EPSG:32616", "features": []}', "", "member crs must be"),
+    ('{"type": "FeatureCollection", "crs": {"type": "name", "properties": {"name": "EPSG:5703"}}, "features": []}',
+     "crs", "is a Vertical CRS, not a horizontal CRS"),
+    (b'{"type": "Feature", "properties": {"name": "Z\xfcrich", "radius_m": 50}, "geometry": ' + POINT.encode() + b"}",
+     "", "is not UTF-8 text (byte 0xfc at offset 45)"),
+    ('{"type": "FeatureCollection", "features": [%s]}' % (FEATURE % ('{"name": "z0"}', json.dumps(
+        {"type": "Polygon", "coordinates": [[[-84.3, 36.5], [-84.2, 36.5], [-84.2, 95], [-84.3, 36.5]]]}))),
+     "feature 0 ('z0')", "latitude 95 is outside -90..90"),
+    ('{"type": "FeatureCollection", "features": [%s]}' % (FEATURE % ('{"name": "z0"}', json.dumps(
+        {"type": "Polygon", "coordinates": [[[179.9, 36.5], [-179.9, 36.5], [-179.9, 36.6], [179.9, 36.5]]]}))),
+     "feature 0 ('z0')", "spans more than 180 degrees"),
+    ('{"type": "FeatureCollection", "features": [%s]}' % (FEATURE % ('{"name": "z0"}', "null")),
+     "feature 0 ('z0')", "no geometry (null or missing)"),
+    ('{"type": "FeatureCollection", "features": [%s]}' % (FEATURE % ('{"radius_m": 1e400}', POINT)),
+     "feature 0", "radius_m in (0, 1e9] (metres), got inf"),
+    ('{"type": "FeatureCollection", "features": [%s]}' % (FEATURE % ('{"radius_m": 1%s}' % ("0" * 400), POINT)),
+     "feature 0", "radius_m in (0, 1e9] (metres), got 1000"),
+])
+def test_bad_zone_files_are_one_line(tmp_path, text, where, what):
+    with pytest.raises(ScenarioError) as e:
+        scenarios.load(mission(tmp_path, text))
+    msg = str(e.value)
+    assert "\n" not in msg
+    assert msg.startswith(f"{tmp_path / 'm.toml'}: zones_file: ")
+    assert "z.geojson" in msg and where in msg and what in msg
+
+
+@pytest.mark.parametrize("crs, what", [
+    ("+proj=longlat +R=1", "crs: PROJ cannot convert '+proj=longlat +R=1' to WGS84"),
+    ("EPSG:5703", "crs: 'EPSG:5703' is a Vertical CRS, not a horizontal CRS"),
+    ("EPSG:4326+5773", "crs: 'EPSG:4326+5773' is a Compound CRS, not a horizontal CRS"),
+    ("EPSG:4979", "crs: 'EPSG:4979' is a Geographic 3D CRS, not a horizontal CRS"),
+    ("EPSG:4978", "crs: 'EPSG:4978' is a Geocentric CRS, not a horizontal CRS"),
+])
+def test_crs_that_is_not_a_horizontal_earth_crs_is_one_line(tmp_path, crs, what):
+    with pytest.raises(ScenarioError) as e:
+        scenarios.load(mission(tmp_path, crs=crs))
+    assert str(e.value).startswith(f"{tmp_path / 'm.toml'}: {what}")
+    assert "\n" not in str(e.value)
+
+
+def test_a_proj_error_that_escapes_is_still_one_line(tmp_path, monkeypatch):
+    import uavjax.geo.mission as mission_module
+
+    def boom(*args):
+        raise pyproj.exceptions.ProjError("internal failure")
+
+    p = mission(tmp_path)
+    monkeypatch.setattr(mission_module, "convert", boom)
+    with pytest.raises(ScenarioError) as e:
+        scenarios.load(p)
+    assert str(e.value) == f"{p}: (geo): PROJ cannot convert the coordinates (internal failure)"
+
+
+def test_horizontal_crs_still_load(tmp_path):
+    # A bound CRS (a datum shift to WGS84) and a sphere are horizontal: they load, and the
+    # start lands where pyproj puts it.
+    for crs in ("+proj=longlat +ellps=intl +towgs84=-87,-98,-121", "+proj=longlat +R=6371000"):
+        sc = scenarios.load(mission(tmp_path, crs=crs))
+        lon, lat = pyproj.Transformer.from_crs(crs, "EPSG:4326", always_xy=True).transform(-84.25, 36.60)
+        x, y = tmerc(sc.origin).transform(lon, lat)
+        assert np.allclose(np.asarray(sc.start)[:2] * 1000, [x, y], atol=0.01)
+
+
+def test_default_origin_near_a_pole_names_the_bounds(tmp_path):
+    doc = lonlat_doc([10.0, 89.55, 0.5], [30.0, 89.85, 1.0], [0.0, 89.5, 0.0], [40.0, 89.9, 4.0])
+    p = tmp_path / "pole.toml"
+    p.write_text(dumps(doc))
+    with pytest.raises(ScenarioError) as e:
+        scenarios.load(p)
+    assert str(e.value).startswith(f"{p}: bounds: with no [origin], the origin defaults to the middle of the box, "
+                                   "which lies at latitude 89.7")
+    # With an origin the user chose inside -89..89, the same box loads.
+    doc["origin"] = {"lat": 89.0, "lon": 20.0}
+    p.write_text(dumps(doc))
+    assert scenarios.load(p).origin == (89.0, 20.0, 0.0)
+
+
+def test_box_in_continuous_longitudes_east_of_180(tmp_path):
+    # The middle of this box is at 180.3 = -179.7: the default origin takes the wrapped value.
+    doc = lonlat_doc([180.15, -16.1, 0.5], [180.45, -15.9, 1.0], [180.1, -16.2, 0.0], [180.5, -15.8, 4.0])
+    p = tmp_path / "east.toml"
+    p.write_text(dumps(doc))
+    sc = scenarios.load(p)
+    assert sc.origin[1] == pytest.approx(-179.7) and sc.origin[0] == pytest.approx(-16.0, abs=1e-3)
+    x, y = tmerc(sc.origin).transform(180.15 - 360.0, -16.1)
+    assert np.allclose(np.asarray(sc.start)[:2] * 1000, [x, y], atol=0.01)
+
+
+def _anti_scenario(tmp_path):
+    doc = lonlat_doc([179.85, -16.1, 0.5], [180.15, -15.9, 1.0], [179.8, -16.2, 0.0], [180.2, -15.8, 4.0],
+                     zones=[{"x": 180.0, "y": -16.0, "r": 3.0}])
+    p = tmp_path / "anti.toml"
+    p.write_text(dumps(doc))
+    return scenarios.load(p)
+
+
+def _continuous(lon):
+    """Longitudes near the antimeridian on one continuous scale (-179.9 -> 180.1)."""
+    return np.where(np.asarray(lon) < 0, np.asarray(lon) + 360.0, lon)
+
+
+def test_geojson_across_the_antimeridian_is_cut_there(tmp_path):
+    sc = _anti_scenario(tmp_path)
+    path = np.linspace(np.asarray(sc.start, float), np.asarray(sc.end, float), 12)
+    E.export(path, sc, tmp_path / "out", formats=("geojson",), force=True)  # it crosses the zone
+    doc = json.loads((tmp_path / "out" / "path.geojson").read_text())
+    line, circle = doc["features"][0]["geometry"], doc["features"][1]["geometry"]
+    assert line["type"] == "MultiLineString" and circle["type"] == "MultiPolygon"
+    parts = [np.asarray(q, float) for q in line["coordinates"]]
+    rings = [np.asarray(poly[0], float) for poly in circle["coordinates"]]
+    for q in parts + rings:
+        # RFC 7946 3.1.9: no part crosses the antimeridian, and each stays small.
+        assert np.all(np.abs(q[:, 0]) <= 180.0) and np.ptp(q[:, 0]) < 0.3
+    allpos = np.concatenate(parts)
+    assert np.ptp(_continuous(allpos[:, 0])) < 0.35  # 0.3 deg of path, not 360
+    # Every position maps back onto the local path: the waypoints to themselves, the cut
+    # points (longitude +-180) onto the leg they cut, within the centimetres by which a
+    # 3.5 km leg straight in lon/lat (where the cut is made) differs from one straight here.
+    back = E.geodetic_to_local(allpos[:, 1], allpos[:, 0], allpos[:, 2], sc.origin, sc.units)
+    cut = np.abs(allpos[:, 0]) == 180.0
+    assert cut.sum() == 2 and np.allclose(back[~cut], path, atol=1e-6)
+    legs = LineString(path[:, :2])
+    assert max(legs.distance(Point(b[:2])) for b in back[cut]) < 1e-3  # km
+    # The zone's parts: every vertex on or between the circle and its circumscribed 64-gon.
+    (cx, cy), r = np.asarray(sc.zones_xy, float)[0], float(np.asarray(sc.zones_r)[0])
+    ring = np.concatenate(rings)
+    zb = E.geodetic_to_local(ring[:, 1], ring[:, 0], 0.0, sc.origin, sc.units)
+    d = np.hypot(zb[:, 0] - cx, zb[:, 1] - cy)
+    assert d.min() >= r * (1 - 1e-6) and d.max() <= r / np.cos(np.pi / 64) * (1 + 1e-6)
+    # Together the parts cover the zone's area: nothing dropped at the cut.
+    area = sum(Polygon(np.c_[_continuous(q[:, 0]), q[:, 1]]).area for q in rings)
+    whole = Polygon(np.c_[_continuous(ring[:, 0]), ring[:, 1]]).convex_hull.area
+    assert area == pytest.approx(whole, rel=1e-3)
+
+
+def test_plan_and_waypoints_across_the_antimeridian_stay_in_range(tmp_path):
+    sc = _anti_scenario(tmp_path)
+    path = np.linspace(np.asarray(sc.start, float), np.asarray(sc.end, float), 12)
+    E.export(path, sc, tmp_path / "out", formats=("plan", "waypoints"), force=True)
+    plan = json.loads((tmp_path / "out" / "path.plan").read_text())
+    ll = np.array([plan["mission"]["plannedHomePosition"][:2]] + [it["params"][4:6] for it in plan["mission"]["items"]])
+    rows = [ln.split("\t") for ln in (tmp_path / "out" / "path.waypoints").read_text().splitlines()[1:]]
+    wl = np.array([[float(r[8]), float(r[9])] for r in rows])
+    for lat_lon, atol in ((ll, 1e-6), (wl, 2e-6)):  # .waypoints keeps 8 decimals
+        # Autopilots want -180..180 per point; the points still land on the path.
+        assert np.all(np.abs(lat_lon[:, 1]) <= 180.0) and (lat_lon[:, 1] < 0).any() and (lat_lon[:, 1] > 0).any()
+        back = E.geodetic_to_local(lat_lon[:, 0], lat_lon[:, 1], 0.0, sc.origin, sc.units)
+        assert np.allclose(back[:, :2], path[:, :2], atol=atol)
