@@ -77,7 +77,7 @@ upper = [300.0, 300.0, 4.0]
 h_min = 0.5
 theta_max_deg = 179.99
 alpha_max_deg = 89.0
-l_min = 0.0
+l_min = 0.001
 l_max = {l_max}
 [terrain]
 type = "peaks"

@@ -287,3 +287,45 @@ def test_non_finite_coordinates_are_refused(bad):
     p[4, 1] = bad
     with pytest.raises(ValueError, match="NaN or infinite"):
         _CERT.certify(np.stack([HIGH, p]), scenarios.get("scenario1"))
+
+
+# The QA's path (finding 3): waypoints 1 and 3 repeated. Their zero-length legs have no
+# heading, and certify used to read them as "no turn", hiding turns of 125.9 and 84.3 deg
+# from theta_max = 60.
+REPEATED = np.array([[1, 1, 0.5], [30, 10, 2], [30, 10, 2], [10, 25, 2], [10, 25, 2], [30, 58, 2],
+                     [60, 80, 2], [85, 95, 2], [92, 98, 1.5], [100, 100, 1.0]], float)
+
+
+def test_a_leg_with_no_horizontal_extent_leaves_no_turn_unchecked():
+    # l_min = 0 (a scenario built in code; files and scenarios.check refuse it) lets the
+    # length check pass, so only the turn check stands between this path and a certificate.
+    sc = flat(model="safe", start=(1, 1, 0.5), end=(100, 100, 1)).replace(l_min=np.float32(0.0))
+    c = problem.certify(REPEATED, sc)
+    assert not c.certified and not c.turn_ok and not c.turn_defined
+    assert c.nofly_ok and c.clearance_ok and c.climb_ok and c.length_ok and c.bounds_ok
+    assert int(c.turn_at) == 1 and float(c.turn_max_deg) == 180.0
+    (reason,) = c.reasons()
+    assert reason.startswith("turn: undefined at waypoint 1") and "theta_max = 60" in reason
+    # Not even a 180 deg limit passes a turn that is not known.
+    assert not problem.certify(REPEATED, sc.replace(theta_max=np.float32(math.pi))).certified
+    # The hidden turn is real: without the repeats it is 125.9 deg at waypoint 1.
+    c2 = problem.certify(np.delete(REPEATED, [2, 4], axis=0), sc)
+    assert c2.turn_defined and not c2.turn_ok and float(c2.turn_max_deg) == pytest.approx(125.9, abs=0.05)
+    # A vertical leg has no heading either (its climb fails too).
+    v = np.array([[0, 0, 1], [10, 0, 1], [10, 0, 3], [20, 0, 3]], float)
+    cv = problem.certify(v, flat(model="safe", end=(20, 0, 3)))
+    assert not cv.turn_defined and int(cv.turn_at) == 1 and not cv.certified
+    assert any(r.startswith("turn: undefined at waypoint 1") for r in cv.reasons())
+
+
+def test_scenarios_with_legs_that_may_have_no_heading_are_refused():
+    # l_min > 0 and alpha_max < 90 deg make every feasible leg at least l_min cos(alpha_max)
+    # long horizontally; the built-ins pass.
+    for name in scenarios.names():
+        scenarios.check(scenarios.get(name, "safe"))
+        scenarios.check(scenarios.load(scenarios.data_file(name)))
+    s = scenarios.get("scenario1", "safe")
+    with pytest.raises(scenarios.ScenarioError, match="l_min: must be > 0"):
+        scenarios.check(s.replace(l_min=np.float32(0.0)))
+    with pytest.raises(scenarios.ScenarioError, match="alpha_max: must lie strictly between"):
+        scenarios.check(s.replace(alpha_max=np.float32(math.pi / 2)))

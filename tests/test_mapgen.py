@@ -132,6 +132,7 @@ def test_numpy_height_matches_jax_height():
     ("theta_max_deg", 200.0, "theta_max_deg: must be < 180"),
     ("n_waypoints", 2, "n_waypoints: must be an integer >= 3"),
     ("l_max", 1.0, "l_max: must be > 1.5"),
+    ("l_min", 0.0, "l_min: must be > 0"),
     ("n_peaks", (1.5, 3), "n_peaks: must hold integers"),
 ])
 def test_invalid_settings_one_clear_line(field, value, words):

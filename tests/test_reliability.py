@@ -275,6 +275,24 @@ def test_resume_folder_not_writable(tmp_path, monkeypatch):
     assert_one_line(rc, err, "--resume", "not writable")
 
 
+def test_empty_out_is_refused_not_replaced_by_the_default(tmp_path, monkeypatch):
+    """--out "" (an unset shell variable) would otherwise mean results/runs/... here."""
+    monkeypatch.chdir(tmp_path)
+    scen = write_scenario(tmp_path)
+    for args in ([scen, *TINY, "--out", ""], ["--resume", tmp_path / "run", "--out", ""]):
+        rc, _, err = main(*args)
+        assert_one_line(rc, err, "--out", "must name a folder")
+        assert sorted(os.listdir(tmp_path)) == ["easy.toml"]
+
+
+def test_scenario_file_with_l_min_zero_is_refused(tmp_path):
+    """A leg of length 0 has no heading, so the turns at its ends could not be certified."""
+    scen = write_scenario(tmp_path, easy().replace("l_min = 0.001\n", "l_min = 0.0\n"))
+    rc, _, err = main(scen, *TINY, "--out", tmp_path / "run")
+    assert_one_line(rc, err, "easy.toml", "limits.l_min", "must be > 0")
+    assert sorted(os.listdir(tmp_path)) == ["easy.toml"]
+
+
 def test_out_with_an_interrupted_run_beside_it(tmp_path):
     (tmp_path / "run.partial").mkdir()
     rc, _, err = main("scenario2", *TINY, "--out", tmp_path / "run")
@@ -416,6 +434,31 @@ def test_resume_same_values_are_not_a_conflict_but_a_changed_file_is(tmp_path):
     assert tree_digest(part) == before
 
 
+@pytest.mark.parametrize("extra", [["--model", "safe"], ["--safe"], ["--local-rate", "1.0"],
+                                   ["--cpu-devices", "1"], ["--algorithm", "ansga3-pps"]],
+                         ids=lambda e: " ".join(e))
+def test_resume_accepts_a_flag_that_repeats_the_saved_default(tmp_path, extra):
+    """The saved run chose neither a model (the file's default, safe, as a real run records
+    it) nor a local rate (LOCAL_RATE = 1.0): naming those values is no change. Accepted, the
+    resume goes on to the data check, which the edited file fails: no sweep is compiled."""
+    scen = write_scenario(tmp_path)
+    out, part = _partial(tmp_path, scen, sweep={"constraint_model": "safe"})
+    scen.write_text(easy() + "\n[[zones]]\nx = 150.0\ny = 150.0\nr = 10.0\n")
+    rc, _, err = main("--resume", out, *extra)
+    assert_one_line(rc, err, "--resume", "has changed")
+
+
+@pytest.mark.parametrize("extra,needle", [(["--model", "paper"], "uses 'safe'"),
+                                          (["--local-rate", "0.5"], "--local-rate 0.5 differs")],
+                         ids=["model", "local-rate"])
+def test_resume_still_refuses_another_value_of_a_defaulted_flag(tmp_path, extra, needle):
+    out, part = _partial(tmp_path, sweep={"constraint_model": "safe"})
+    before = tree_digest(part)
+    rc, _, err = main("--resume", out, *extra)
+    assert_one_line(rc, err, "--resume", needle)
+    assert tree_digest(part) == before and not out.exists()
+
+
 def test_resume_while_the_run_still_goes_on(tmp_path):
     from uavjax.run_folder import RunFolder
 
@@ -466,6 +509,38 @@ def test_interrupt_keeps_the_checkpoint_and_says_how_to_resume(tmp_path, monkeyp
     line = assert_one_line(rc, err, f"{out}.partial", f"--resume {out}", code=130)
     assert line.startswith("interrupted")
     assert not out.exists() and (tmp_path / "run.partial" / "checkpoint.npz").exists()
+
+
+def test_interrupt_before_the_first_checkpoint_leaves_the_disk_as_it_was(tmp_path, monkeypatch):
+    """Ctrl-C before any checkpoint (say, while compiling): "nothing to resume" is true, so
+    the run.partial it had made is gone and a new run into the same folder is not refused."""
+    import uavjax.api
+
+    def interrupted(*args, **kwargs):
+        raise KeyboardInterrupt
+
+    monkeypatch.setattr(uavjax.api, "optimize", interrupted)
+    scen = write_scenario(tmp_path)
+    rc, _, err = main(scen, *TINY, "--out", tmp_path / "run")
+    line = assert_one_line(rc, err, "nothing to resume", code=130)
+    assert line.startswith("interrupted")
+    assert sorted(os.listdir(tmp_path)) == ["easy.toml"]
+
+
+def test_interrupted_resume_with_no_checkpoint_keeps_its_folder(tmp_path, monkeypatch):
+    """The same on a --resume whose checkpoint was deleted: the folder is the user's run and
+    stays, and the line says that --resume starts it again."""
+    import uavjax.api
+
+    def interrupted(*args, **kwargs):
+        raise KeyboardInterrupt
+
+    monkeypatch.setattr(uavjax.api, "optimize", interrupted)
+    out, part = _partial(tmp_path)
+    before = tree_digest(part)
+    rc, _, err = main("--resume", out)
+    assert_one_line(rc, err, f"--resume {out}", "generation 0", code=130)
+    assert tree_digest(part) == before and not out.exists()
 
 
 def test_help_states_what_resume_takes(capsys):
@@ -544,6 +619,49 @@ def test_api_memory_estimate_names_the_largest_size():
     with pytest.raises(api.InputError) as e:
         api.check_memory(30, 10**5, 500, 54, available=10**9)
     assert e.value.field == "pop_size"
+
+
+def _ring(n: int, cx: float = 150.0, cy: float = 60.0, r: float = 5.0) -> np.ndarray:
+    t = np.linspace(0.0, 2.0 * np.pi, n, endpoint=False)
+    return np.stack([cx + r * np.cos(t), cy + r * np.sin(t)], axis=-1)
+
+
+@pytest.mark.parametrize("model", ["safe", "paper"])
+def test_memory_estimate_counts_polygon_vertices(model):
+    """Finding 5: a 4000-vertex ring took 11.6 GB at --runs 2 --pop-size 20 (measured) but
+    passed the check, which counted circles only. The polygon term grows with the vertices
+    (8 -> 800: 100 times), and at those sizes 2 GB is refused for an 800-vertex ring (2.6 GB
+    estimated), not for an octagon."""
+    from uavjax.terrain import analytic
+
+    def scen(*polys):
+        return scenarios.make(name="rings", terrain=analytic(**scenarios.PAPER_PEAKS), polygons=polys,
+                              constraint_model=model, **scenarios.PAPER_SETTINGS)
+
+    s0, s8, s800 = scen(), scen(_ring(8)), scen(_ring(800))
+    e0, e8, e800 = (api._eval_floats(s) for s in (s0, s8, s800))
+    assert e8 > e0 and (e800 - e0) == 100 * (e8 - e0)
+    api.check_memory(2, 20, 2, s0.n_var, s8, available=2 * 10**9)
+    with pytest.raises(api.InputError) as e:
+        api.check_memory(2, 20, 2, s0.n_var, s800, available=2 * 10**9)
+    assert "polygon" in e.value.field
+
+
+def test_cli_refuses_a_polygon_too_large_for_the_memory(tmp_path, monkeypatch):
+    """The same through a zones_file at the default sizes (30 runs of 100: about 36 GB with
+    a 400-vertex ring, 0.3 GB without), refused in one line before anything is written or compiled
+    (the available memory pinned at 8 GB, so the answer does not depend on this machine)."""
+    pytest.importorskip("pyproj")
+    pytest.importorskip("shapely")
+    # A 400-vertex ring of 0.05 deg around (-82.3, 36.45), inside the box, off the diagonal.
+    ring = _ring(400, -82.3, 36.45, 0.05).tolist()
+    (tmp_path / "ring.geojson").write_text(json.dumps(
+        {"type": "Feature", "properties": {}, "geometry": {"type": "Polygon", "coordinates": [ring + ring[:1]]}}))
+    scen = write_scenario(tmp_path, easy().replace("[origin]", 'zones_file = "ring.geojson"\n[origin]'))
+    monkeypatch.setattr(api, "available_memory", lambda: 8 * 10**9)
+    rc, _, err = main(scen, "--quiet", "--out", tmp_path / "run")
+    assert_one_line(rc, err, "polygon", "GB")
+    assert sorted(os.listdir(tmp_path)) == ["easy.toml", "ring.geojson"]
 
 
 def test_api_refuses_nan_paths_and_scenarios():

@@ -73,15 +73,31 @@ def check_sizes(runs: Any, pop_size: Any, generations: Any, seed: Any, chunk: An
         raise InputError("seed", f"must lie in 0..{SEED_MAX} (the key takes a 32-bit seed), got {short(seed, 40)}")
 
 
+#: float32 values one member holds per segment and polygon vertex (the polygon kernels of
+#: uavjax.polygons broadcast every segment's points against every edge). Measured
+#: (docs/scenario-files.md, the memory estimate): with a 4000-vertex ring and 19 segments the
+#: peak grows by 126-141 MB per member under either model, 415-465 values per (segment,
+#: vertex), plus a part that does not grow with the members; 540 keeps the estimate above
+#: every measured point.
+POLY_FLOATS = 540
+
+
+def _poly_vertices(scenario: Any) -> int:
+    """Polygon vertices every kernel reads, padding included: ``P x V`` of ``poly_xy``."""
+    xy = getattr(scenario, "poly_xy", None)
+    return 0 if xy is None else int(np.shape(xy)[0]) * int(np.shape(xy)[1])
+
+
 def _eval_floats(scenario: Any) -> int:
     """float32 values one evaluation of one member holds at its peak (the terrain samples of
-    every segment against every zone, and a few per-sample temporaries)."""
+    every segment against every zone, a few per-sample temporaries, and every segment's
+    points or samples against every polygon edge)."""
     from uavjax.algorithms.uav import PAD_ZONES
 
     safe = scenario.constraint_model == "safe"
     samples = scenario.n_samples_safe if safe else scenario.n_samples
     zones = max(int(np.shape(scenario.zones_r)[0]), PAD_ZONES)
-    return (scenario.n_waypoints - 1) * (samples * 8 + zones * 6)
+    return (scenario.n_waypoints - 1) * (samples * 8 + zones * 6 + _poly_vertices(scenario) * POLY_FLOATS)
 
 
 def memory_estimate(runs: int, pop_size: int, generations: int, n_var: int,
@@ -137,7 +153,8 @@ def check_memory(runs: int, pop_size: int, generations: int, n_var: int, scenari
                  available: int | None = None) -> int:
     """Raise :class:`InputError` when the sweep's :func:`memory_estimate` exceeds the
     available memory; the field named is the size furthest above its default (for a
-    scenario, its waypoint and sample counts and its zones count too). Returns the estimate."""
+    scenario, its waypoint and sample counts, its zones and its polygon vertices count too).
+    Returns the estimate."""
     extra = 0 if scenario is None else _eval_floats(scenario)
     need = memory_estimate(runs, pop_size, generations, n_var, extra)
     have = available_memory() if available is None else available
@@ -151,6 +168,8 @@ def check_memory(runs: int, pop_size: int, generations: int, n_var: int, scenari
         ratios["scenario path.n_samples_safe" if safe else "scenario path.n_samples"] = (
             (scenario.n_samples_safe if safe else scenario.n_samples) / 20)
         ratios["scenario zones"] = int(np.shape(scenario.zones_r)[0]) / 8
+        # 64 vertices: scenario3's 8 zones as octagons.
+        ratios["scenario polygon zones (vertices)"] = _poly_vertices(scenario) / 64
     field = max(ratios, key=ratios.get)
     raise InputError(field, f"the sweep needs about {_gb(need)} of memory and {_gb(have)} is "
                             f"available (runs {runs}, pop_size {pop_size}, generations {generations}); lower it")

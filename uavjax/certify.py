@@ -13,7 +13,8 @@ the continuous polyline, not at samples:
   value minus the curvature bound of :mod:`uavjax.terrain_bounds`; intervals where that
   bound is not conclusive are halved until it is (or until a point is found that fails).
 * Turn, climb, segment lengths, the box, and that the path starts and ends where the
-  scenario says.
+  scenario says. A turn next to a segment with no horizontal extent (a repeated waypoint, a
+  vertical leg) is undefined and fails (``turn_defined``).
 
 Everything is float64 NumPy (the terrain too), with one stated tolerance: a limit passes
 when it holds to within ``tolerance`` (lengths and clearance, in the map's unit) or 1e-3
@@ -65,6 +66,10 @@ class Certificate(NamedTuple):
       clearance_at: arc length (3-D, from the start) of the point of ``clearance_margin``.
       clearance_segment: its segment.
       clearance_required: the clearance required there (0 on the launch leg, else ``h_min``).
+      turn_defined: every segment has horizontal extent (length > ``tolerance``), so every
+        turn has a heading on both sides. Where it fails, the turns at the ends of the
+        extentless segment count as 180 deg (``turn_ok`` fails too) and ``turn_at`` names
+        the first such waypoint.
       turn_max_deg, turn_at: largest horizontal turn and its waypoint (1..N_w-2).
       climb_max_deg, climb_at: steepest segment's climb angle and the segment.
       seg_len_min, seg_len_min_at, seg_len_max, seg_len_max_at: shortest and longest
@@ -83,6 +88,7 @@ class Certificate(NamedTuple):
     nofly_ok: np.ndarray
     clearance_ok: np.ndarray
     turn_ok: np.ndarray
+    turn_defined: np.ndarray
     climb_ok: np.ndarray
     length_ok: np.ndarray
     bounds_ok: np.ndarray
@@ -150,7 +156,13 @@ class Certificate(NamedTuple):
                 f"terrain: clearance short of {req} by {-float(v['clearance_margin']):.4g} {u} "
                 f"at arc length {float(v['clearance_at']):.4g} {u} (segment {s})"
             )
-        if not v["turn_ok"]:
+        if not v["turn_defined"]:
+            out.append(
+                f"turn: undefined at waypoint {int(v['turn_at'])}: a segment meeting it has no "
+                f"horizontal extent (a repeated waypoint or a vertical leg), so its heading is "
+                f"unknown; counted as 180 deg > theta_max = {lim['theta_max_deg']:g} deg"
+            )
+        elif not v["turn_ok"]:
             out.append(
                 f"turn: {float(v['turn_max_deg']):.4g} deg at waypoint {int(v['turn_at'])} "
                 f"exceeds theta_max = {lim['theta_max_deg']:g} deg"
@@ -486,7 +498,8 @@ def _certificate(batch: tuple, nofly: tuple, ter: _Terrain, clearance_at: np.nda
 
     return Certificate(
         certified=sh(certified), nofly_ok=sh(nofly_ok), clearance_ok=sh(clearance_ok),
-        **{k: sh(geo[k]) for k in ("turn_ok", "climb_ok", "length_ok", "bounds_ok", "endpoints_ok")},
+        **{k: sh(geo[k]) for k in ("turn_ok", "turn_defined", "climb_ok", "length_ok", "bounds_ok",
+                                   "endpoints_ok")},
         nofly_margin=sh(nofly_margin, float), nofly_segment=sh(nofly_segment, int),
         nofly_zone=sh(nofly_zone, int),
         clearance_margin=sh(ter.margin, float), clearance_min=sh(ter.cmin, float),
@@ -527,13 +540,24 @@ def _geometry(p64, scenario, sc, l_max, tol) -> dict:
     nn = hlen[:, :-1] * hlen[:, 1:]
     cos_t = np.divide((u * w).sum(-1), nn, out=np.ones_like(nn), where=nn > 0)
     turn = np.degrees(np.arccos(np.clip(cos_t, -1, 1)))
+    # A leg with no horizontal extent (a repeated waypoint, a vertical leg) has no heading,
+    # so the turns at both its ends are unknown: a plane that flies it may leave in any
+    # direction. Count them as the worst turn, 180 deg, so such a path is never certified.
+    # "No extent" is within the length tolerance: below it the heading is rounding noise.
+    flat = hlen <= tol
+    undefined = flat[:, :-1] | flat[:, 1:]
+    turn = np.where(undefined, 180.0, turn)
     climb = np.degrees(np.arctan2(np.abs(d[..., 2]), hlen))
     out = {}
     out["turn_at"] = np.argmax(turn, axis=-1) if B else np.zeros(0, int)
     out["turn_max_deg"] = turn[rows, out["turn_at"]]
     out["climb_at"] = np.argmax(climb, axis=-1) if B else np.zeros(0, int)
     out["climb_max_deg"] = climb[rows, out["climb_at"]]
-    out["turn_ok"] = out["turn_max_deg"] <= math.degrees(sc["theta_max"]) + _ANGLE_TOL_DEG
+    out["turn_defined"] = ~undefined.any(axis=-1)
+    # Even a theta_max of 180 deg (a Scenario built in code) must not pass an unknown turn.
+    out["turn_ok"] = (out["turn_max_deg"] <= math.degrees(sc["theta_max"]) + _ANGLE_TOL_DEG) & out["turn_defined"]
+    out["turn_at"] = np.where(out["turn_defined"], out["turn_at"],
+                              np.argmax(undefined, axis=-1) if B else out["turn_at"])
     out["climb_ok"] = out["climb_max_deg"] <= math.degrees(sc["alpha_max"]) + _ANGLE_TOL_DEG
     out["turn_at"] = out["turn_at"] + 1
     out["seg_len_min_at"] = np.argmin(seg_len, axis=-1) if B else np.zeros(0, int)

@@ -135,9 +135,11 @@ def _validate(s: MapSettings) -> None:
     _range(s, "zone_radius", False, 0, lo_open=True)
     if not isinstance(s.zone_overlap, bool):
         raise _fail("zone_overlap", f"must be true or false, got {s.zone_overlap!r}")
-    for f in ("zone_gap", "corner_inset", "start_agl", "end_agl", "h_min", "l_min",
+    for f in ("zone_gap", "corner_inset", "start_agl", "end_agl", "h_min",
               "witness_margin", "zone_margin"):
         _number(s, f, 0)
+    # A leg of length 0 has no heading, so the turns at its ends could not be checked.
+    _number(s, "l_min", 0, open_=True)
     _number(s, "theta_max_deg", 0, 180, open_=True)
     _number(s, "alpha_max_deg", 0, 90, open_=True)
     _number(s, "l_max", s.l_min, open_=True)

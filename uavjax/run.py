@@ -236,7 +236,16 @@ def main(argv: list[str] | None = None) -> int:
         if where is not None and where.has_checkpoint():
             print(f"interrupted: the last checkpoint is in {where.partial}; continue with "
                   f"--resume {where.out}", file=sys.stderr)
+        elif where is not None and not where.created:
+            # A resumed run whose checkpoint was deleted: its folder is the user's, and
+            # --resume starts that sweep again from generation 0.
+            print(f"interrupted before the first checkpoint; --resume {where.out} starts the sweep "
+                  "again from generation 0", file=sys.stderr)
         else:
+            # Nothing worth keeping was made: remove OUT.partial, or the next plain run would
+            # be refused for an "interrupted run" that this message says does not exist.
+            if where is not None:
+                where.discard_unless_resumable()
             print("interrupted before the first checkpoint; nothing to resume", file=sys.stderr)
         return 130
 
@@ -258,6 +267,9 @@ def _plan(argv: list[str]) -> tuple[argparse.Namespace, RunFolder, dict | None]:
     args = build_parser().parse_args(argv)
     if args.list:
         return args, None, None
+    # An empty --out (an unset shell variable) must not fall back to the default folder.
+    if args.out is not None and not args.out.strip():
+        raise UsageError(f"--out: must name a folder, got {args.out!r}")
     if args.resume is None:
         return args, None, None
     given = _given(argv) - {"resume"}
@@ -269,20 +281,38 @@ def _plan(argv: list[str]) -> tuple[argparse.Namespace, RunFolder, dict | None]:
     for key in sorted(given & set(SWEEP_FLAGS)):
         if key == "scenario":
             raise UsageError(f"--resume {folder.out}: give no SCENARIO; the run's own ({_cut(saved['scenario'], 80)}) is resumed")
-        if getattr(args, key) != getattr(resumed, key):
+        # Compared as the sweep uses them: a run saved without --local-rate ran at its
+        # algorithm's default, and repeating that value changes nothing.
+        if _effective(key, args) != _effective(key, resumed):
             raise UsageError(f"--resume {folder.out}: {_FLAG[key]} {_cut(str(getattr(args, key)))} differs from the "
                              f"saved run's {_cut(str(getattr(resumed, key)))}; the sweep's settings cannot change "
                              f"(only {', '.join(_FLAG[k] for k in RESUME_FLAGS)} may)")
     if "out" in given and os.path.abspath(args.out) != folder.out:
         raise UsageError(f"--resume {folder.out}: --out cannot move a resumed run")
     if given & set(_MODEL_FLAGS):
-        if _model_of(args) != _model_of(resumed):
-            raise UsageError(f"--resume {folder.out}: the constraint model cannot change on resume")
+        # The model the sweep ran under (its scenario's default where no flag chose one), so
+        # that naming that model again is accepted.
+        sweep = saved.get("sweep")
+        ran = (sweep.get("constraint_model") if isinstance(sweep, dict) else None) or _model_of(resumed)
+        if _model_of(args) != ran:
+            raise UsageError(f"--resume {folder.out}: the constraint model cannot change on resume "
+                             f"(the run uses {ran!r}, asked for {_model_of(args)!r})")
     for key in given & set(RESUME_FLAGS):
         setattr(resumed, key, getattr(args, key))
     resumed.scenario = saved["scenario"]
     resumed.resume = folder.out
     return resumed, folder, saved
+
+
+def _effective(key: str, args: argparse.Namespace) -> Any:
+    """The value of sweep flag ``key`` that the sweep runs with: ``--local-rate``'s default
+    (``None``) read as the rate the algorithm then takes."""
+    value = getattr(args, key)
+    if key == "local_rate" and value is None:
+        from uavjax.algorithms.uav import default_local_rate
+
+        return default_local_rate(args.algorithm)
+    return value
 
 
 def _main(argv: list[str]) -> int:

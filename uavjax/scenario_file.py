@@ -391,9 +391,16 @@ def _read_limits(f: _File, doc: dict) -> dict:
                                   lo_open=True, hi_open=True),
         "alpha_max_deg": f.number(li["alpha_max_deg"], "limits.alpha_max_deg", lo=0, hi=90,
                                   lo_open=True, hi_open=True),
+        # l_min > 0 and alpha_max < 90 deg give every feasible leg a horizontal length of at
+        # least l_min cos(alpha_max) > 0, so its heading, and the turns at its ends, exist.
         "l_min": f.number(li["l_min"], "limits.l_min", lo=0),
         "l_max": f.number(li["l_max"], "limits.l_max", lo=0, lo_open=True),
     }
+    if not float(np.float32(out["l_min"])) > 0:
+        raise f.fail("limits.l_min", f"must be > 0 (a leg of length 0 has no heading, so certify cannot "
+                                     f"check the turns at its ends), got {out['l_min']:g}")
+    if not float(np.float32(math.radians(out["alpha_max_deg"]))) < math.pi / 2:
+        raise f.fail("limits.alpha_max_deg", f"must be < 90 in float32, got {out['alpha_max_deg']!r} (rounds to 90)")
     if not out["l_max"] > out["l_min"]:
         raise f.fail("limits.l_max", f"must be > l_min = {out['l_min']:g}, got {out['l_max']:g}")
     return out

@@ -301,9 +301,9 @@ def separation_problem(start: Any, end: Any, lower: Any, upper: Any) -> str | No
 
 
 def check(scenario: Scenario) -> Scenario:
-    """``scenario`` if its arrays are finite and its start and end far enough apart, else
-    :class:`ScenarioError` naming the field (for scenarios built in code; files are checked,
-    field by field, when they are loaded)."""
+    """``scenario`` if its arrays are finite, ``l_min > 0``, ``0 < alpha_max < pi/2`` and its
+    start and end far enough apart, else :class:`ScenarioError` naming the field (for
+    scenarios built in code; files are checked, field by field, when they are loaded)."""
     for name in ("zones_xy", "zones_r", "start", "end", "lower", "upper", "h_min", "theta_max",
                  "alpha_max", "l_min", "l_max"):
         a = np.asarray(getattr(scenario, name), np.float64)
@@ -312,6 +312,16 @@ def check(scenario: Scenario) -> Scenario:
     for name, leaf in zip(scenario.terrain._fields, scenario.terrain, strict=True):
         if not np.all(np.isfinite(np.asarray(leaf, np.float64))):
             raise ScenarioError(f"scenario {scenario.name!r}: terrain.{name}: has NaN or infinite values")
+    # Every leg the model calls feasible is then at least l_min cos(alpha_max) > 0 long
+    # horizontally: it has a heading, so certify can measure the turns at its ends.
+    l_min = float(np.asarray(scenario.l_min, np.float64))
+    if not l_min > 0:
+        raise ScenarioError(f"scenario {scenario.name!r}: l_min: must be > 0 (a leg of length 0 has "
+                            f"no heading, so its turns cannot be checked), got {l_min:g}")
+    alpha = float(np.asarray(scenario.alpha_max, np.float64))
+    if not 0 < alpha < math.pi / 2:
+        raise ScenarioError(f"scenario {scenario.name!r}: alpha_max: must lie strictly between 0 and "
+                            f"pi/2 radians (90 deg), got {alpha:.9g}")
     why = separation_problem(scenario.start, scenario.end, scenario.lower, scenario.upper)
     if why:
         raise ScenarioError(f"scenario {scenario.name!r}: end: {why}")

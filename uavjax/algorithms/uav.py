@@ -372,3 +372,10 @@ ABLATIONS = ("ansga3-pps-de", "ansga3-pps-knee")
 #: Other readings of Table 7's ablations (the row of the paper each one stands for).
 ABLATION_READINGS = {"ansga3-pps-de-pm": "ansga3-pps-de", "ansga3-pps-knee-pm": "ansga3-pps-knee",
                      "ansga3-pps-de-vec": "ansga3-pps-de", "ansga3-pps-knee-vec": "ansga3-pps-knee"}
+
+
+def default_local_rate(name: str) -> float:
+    """The ``local_rate`` algorithm ``name`` runs with when none is given: Table 3's for the
+    DE ablations (their crossover rate, see :func:`_ablation`), :data:`LOCAL_RATE` for the
+    others."""
+    return TABLE3_LOCAL_RATE if name in ABLATIONS or name in ABLATION_READINGS else LOCAL_RATE
