@@ -12,16 +12,15 @@ from pathlib import Path
 
 import numpy as np
 import pyproj
-import pytest
 import rasterio
 from affine import Affine
 from test_geo import ORIGIN, base_doc, write_doc, write_tif
+from test_geo import _one_line as one_line
 
 from uavjax import scenarios
 from uavjax.export import local_to_geodetic
 from uavjax.geo.frame import frame
 from uavjax.geo.raster import MAX_GRID_NODES
-from uavjax.scenarios import ScenarioError
 from uavjax.terrain import height
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -79,14 +78,6 @@ def lonlat_tif(path, z=None, south_up=False):
 
 def load(tmp_path, tif_name="dem.tif", toml="m.toml", **terrain):
     return scenarios.load(write_doc(tmp_path, base_doc(terrain={"type": "geotiff", "file": tif_name, **terrain}), toml))
-
-
-def one_line(tmp_path, doc, pattern):
-    with pytest.raises(ScenarioError, match=pattern) as e:
-        scenarios.load(write_doc(tmp_path, doc))
-    msg = str(e.value)
-    assert "\n" not in msg and str(tmp_path / "m.toml") in msg
-    return msg
 
 
 # --------------------------------------------------------------------------- origin altitude
