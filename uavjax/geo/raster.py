@@ -296,13 +296,29 @@ def _cell_excess(data: np.ndarray, fc: np.ndarray, fr: np.ndarray, b0: np.ndarra
     ``v = l`` crossing it; along each such chord ``S - B0`` is quadratic between crossings,
     so the chord's maximum is at a crossing or at a parabola's vertex. Every candidate is
     evaluated exactly, so the result is a true value of ``S - B0`` and the largest one."""
-    def corners(a):
-        return (a[:-1, :-1].ravel(), a[:-1, 1:].ravel(), a[1:, :-1].ravel(), a[1:, 1:].ravel())
+    cells = _Cells(data, fc, fr, b0)
+    z0, o1 = np.zeros(cells.n), np.ones(cells.n)
+    best = np.zeros(cells.n)
+    for sa, ta, sb, tb in ((z0, z0, o1, z0), (o1, z0, o1, o1), (o1, o1, z0, o1), (z0, o1, z0, z0)):
+        best = np.maximum(best, cells.chord_max(sa, ta, sb, tb))
+    for Q in (cells.U, cells.V):
+        best = np.maximum(best, cells.centre_line_max(Q))
+    return np.maximum(best, cells.critical_max())
 
-    U, V, Z = corners(fc), corners(fr), corners(b0)
-    n = U[0].size
 
-    def excess(s, t):
+class _Cells:
+    """The grid cells of :func:`_cell_excess`: each cell's four corners (``U``, ``V`` in the
+    file's pixel-centre coordinates, ``Z`` = ``B0``), flattened, and the file's pixels."""
+
+    def __init__(self, data: np.ndarray, fc: np.ndarray, fr: np.ndarray, b0: np.ndarray) -> None:
+        def corners(a):
+            return (a[:-1, :-1].ravel(), a[:-1, 1:].ravel(), a[1:, :-1].ravel(), a[1:, 1:].ravel())
+
+        self.data = data
+        self.U, self.V, self.Z = corners(fc), corners(fr), corners(b0)
+        self.n = self.U[0].size
+
+    def excess(self, s, t):
         """S - B0 at cell coordinates (s, t), shaped (n,) or (n, m)."""
         s, t = np.broadcast_arrays(s, t)
         w = ((1 - s) * (1 - t), s * (1 - t), (1 - s) * t, s * t)
@@ -311,20 +327,18 @@ def _cell_excess(data: np.ndarray, fc: np.ndarray, fr: np.ndarray, b0: np.ndarra
             qq = [c[:, None] for c in q] if s.ndim == 2 else list(q)
             return qq[0] * w[0] + qq[1] * w[1] + qq[2] * w[2] + qq[3] * w[3]
 
-        return _bilinear(data, mix(U), mix(V)) - mix(Z)
+        return _bilinear(self.data, mix(self.U), mix(self.V)) - mix(self.Z)
 
-    best = np.zeros(n)
-
-    def chord(sa, ta, sb, tb):
+    def chord_max(self, sa, ta, sb, tb):
         """Largest S - B0 along the segment (sa, ta) -> (sb, tb), each (n,)."""
-        ua = U[0] * (1 - sa) * (1 - ta) + U[1] * sa * (1 - ta) + U[2] * (1 - sa) * ta + U[3] * sa * ta
-        ub = U[0] * (1 - sb) * (1 - tb) + U[1] * sb * (1 - tb) + U[2] * (1 - sb) * tb + U[3] * sb * tb
-        va = V[0] * (1 - sa) * (1 - ta) + V[1] * sa * (1 - ta) + V[2] * (1 - sa) * ta + V[3] * sa * ta
-        vb = V[0] * (1 - sb) * (1 - tb) + V[1] * sb * (1 - tb) + V[2] * (1 - sb) * tb + V[3] * sb * tb
-        lams = [np.zeros((n, 1)), np.ones((n, 1))]
+        ua = self.U[0] * (1 - sa) * (1 - ta) + self.U[1] * sa * (1 - ta) + self.U[2] * (1 - sa) * ta + self.U[3] * sa * ta
+        ub = self.U[0] * (1 - sb) * (1 - tb) + self.U[1] * sb * (1 - tb) + self.U[2] * (1 - sb) * tb + self.U[3] * sb * tb
+        va = self.V[0] * (1 - sa) * (1 - ta) + self.V[1] * sa * (1 - ta) + self.V[2] * (1 - sa) * ta + self.V[3] * sa * ta
+        vb = self.V[0] * (1 - sb) * (1 - tb) + self.V[1] * sb * (1 - tb) + self.V[2] * (1 - sb) * tb + self.V[3] * sb * tb
+        lams = [np.zeros((self.n, 1)), np.ones((self.n, 1))]
         for qa, qb in ((ua, ub), (va, vb)):
             lo = np.floor(np.minimum(qa, qb))
-            k = int(np.nanmax(np.ceil(np.abs(qb - qa)))) + 2 if n else 2
+            k = int(np.nanmax(np.ceil(np.abs(qb - qa)))) + 2 if self.n else 2
             m = lo[:, None] + np.arange(k)[None, :]
             dq = (qb - qa)[:, None]
             with np.errstate(divide="ignore", invalid="ignore"):
@@ -334,7 +348,7 @@ def _cell_excess(data: np.ndarray, fc: np.ndarray, fr: np.ndarray, b0: np.ndarra
         ds, dt = (sb - sa)[:, None], (tb - ta)[:, None]
 
         def at(lm):
-            return excess(sa[:, None] + ds * lm, ta[:, None] + dt * lm)
+            return self.excess(sa[:, None] + ds * lm, ta[:, None] + dt * lm)
 
         f = at(lam)
         la, lb = lam[:, :-1], lam[:, 1:]
@@ -347,11 +361,12 @@ def _cell_excess(data: np.ndarray, fc: np.ndarray, fr: np.ndarray, b0: np.ndarra
         fv = at(la + mu * (lb - la))
         return np.maximum(np.max(f, axis=1), np.maximum(np.max(fm, axis=1), np.max(fv, axis=1)))
 
-    z0, o1 = np.zeros(n), np.ones(n)
-    for sa, ta, sb, tb in ((z0, z0, o1, z0), (o1, z0, o1, o1), (o1, o1, z0, o1), (z0, o1, z0, z0)):
-        best = np.maximum(best, chord(sa, ta, sb, tb))
-    # Centre lines across the cell, with u (or v) affine in (s, t) from three corners.
-    for Q in (U, V):
+    def centre_line_max(self, Q):
+        """Largest S - B0 along the lines ``Q = k`` (``Q`` the cells' ``U`` or ``V``) that
+        cross each cell, with ``Q`` affine in (s, t) from three corners."""
+        n = self.n
+        z0, o1 = np.zeros(n), np.ones(n)
+        best = np.zeros(n)
         a, b = Q[1] - Q[0], Q[2] - Q[0]
         lo = np.floor(np.minimum.reduce(Q))
         k = int(np.nanmax(np.ceil(np.maximum.reduce(Q)) - lo)) + 1 if n else 1
@@ -372,35 +387,41 @@ def _cell_excess(data: np.ndarray, fc: np.ndarray, fr: np.ndarray, b0: np.ndarra
             idx = np.arange(n)
             sa, ta = np.where(valid, S[lo_i, idx], 0.0), np.where(valid, T[lo_i, idx], 0.0)
             sb, tb = np.where(valid, S[hi_i, idx], 0.0), np.where(valid, T[hi_i, idx], 0.0)
-            best = np.maximum(best, chord(sa, ta, sb, tb))
-    # Critical points inside the pieces (a strict maximum needs S - B0 concave there).
-    h, w = data.shape
-    au, bu, av, bv = U[1] - U[0], U[2] - U[0], V[1] - V[0], V[2] - V[0]
-    qc = Z[0] - Z[1] - Z[2] + Z[3]
-    ku0, kv0 = np.floor(np.minimum.reduce(U)), np.floor(np.minimum.reduce(V))
-    ku = int(np.nanmax(np.ceil(np.maximum.reduce(U)) - ku0)) + 1 if n else 1
-    kv = int(np.nanmax(np.ceil(np.maximum.reduce(V)) - kv0)) + 1 if n else 1
-    for i in range(ku):
-        kc = np.clip(ku0 + i, 0, max(w - 2, 0)).astype(np.intp)
-        c1 = np.minimum(kc + 1, w - 1)
-        for j in range(kv):
-            kr = np.clip(kv0 + j, 0, max(h - 2, 0)).astype(np.intp)
-            r1 = np.minimum(kr + 1, h - 1)
-            v00, v10, v01, v11 = data[kr, kc], data[kr, c1], data[r1, kc], data[r1, c1]
-            be, ga, de = v10 - v00, v01 - v00, v00 - v10 - v01 + v11
-            u0, w0 = U[0] - kc, V[0] - kr
-            g1 = be * au + ga * av + de * (au * w0 + av * u0) - (Z[1] - Z[0])
-            g2 = be * bu + ga * bv + de * (bu * w0 + bv * u0) - (Z[2] - Z[0])
-            h11, h22 = 2 * de * au * av, 2 * de * bu * bv
-            h12 = de * (au * bv + bu * av) - qc
-            det = h11 * h22 - h12 * h12
-            with np.errstate(divide="ignore", invalid="ignore"):
-                ss = (-g1 * h22 + g2 * h12) / det
-                tt = (-g2 * h11 + g1 * h12) / det
-            inside = np.isfinite(ss) & np.isfinite(tt) & (ss >= 0) & (ss <= 1) & (tt >= 0) & (tt <= 1)
-            ss, tt = np.where(inside, ss, 0.0), np.where(inside, tt, 0.0)
-            best = np.maximum(best, excess(ss, tt))
-    return best
+            best = np.maximum(best, self.chord_max(sa, ta, sb, tb))
+        return best
+
+    def critical_max(self):
+        """Largest S - B0 at the critical points inside the pieces (a strict maximum needs
+        S - B0 concave there)."""
+        U, V, Z, data, n = self.U, self.V, self.Z, self.data, self.n
+        best = np.zeros(n)
+        h, w = data.shape
+        au, bu, av, bv = U[1] - U[0], U[2] - U[0], V[1] - V[0], V[2] - V[0]
+        qc = Z[0] - Z[1] - Z[2] + Z[3]
+        ku0, kv0 = np.floor(np.minimum.reduce(U)), np.floor(np.minimum.reduce(V))
+        ku = int(np.nanmax(np.ceil(np.maximum.reduce(U)) - ku0)) + 1 if n else 1
+        kv = int(np.nanmax(np.ceil(np.maximum.reduce(V)) - kv0)) + 1 if n else 1
+        for i in range(ku):
+            kc = np.clip(ku0 + i, 0, max(w - 2, 0)).astype(np.intp)
+            c1 = np.minimum(kc + 1, w - 1)
+            for j in range(kv):
+                kr = np.clip(kv0 + j, 0, max(h - 2, 0)).astype(np.intp)
+                r1 = np.minimum(kr + 1, h - 1)
+                v00, v10, v01, v11 = data[kr, kc], data[kr, c1], data[r1, kc], data[r1, c1]
+                be, ga, de = v10 - v00, v01 - v00, v00 - v10 - v01 + v11
+                u0, w0 = U[0] - kc, V[0] - kr
+                g1 = be * au + ga * av + de * (au * w0 + av * u0) - (Z[1] - Z[0])
+                g2 = be * bu + ga * bv + de * (bu * w0 + bv * u0) - (Z[2] - Z[0])
+                h11, h22 = 2 * de * au * av, 2 * de * bu * bv
+                h12 = de * (au * bv + bu * av) - qc
+                det = h11 * h22 - h12 * h12
+                with np.errstate(divide="ignore", invalid="ignore"):
+                    ss = (-g1 * h22 + g2 * h12) / det
+                    tt = (-g2 * h11 + g1 * h12) / det
+                inside = np.isfinite(ss) & np.isfinite(tt) & (ss >= 0) & (ss <= 1) & (tt >= 0) & (tt <= 1)
+                ss, tt = np.where(inside, ss, 0.0), np.where(inside, tt, 0.0)
+                best = np.maximum(best, self.excess(ss, tt))
+        return best
 
 
 def _resample(src: Any, frame: LocalFrame, target: tuple, nodata, unit_m: float, path: Any,
