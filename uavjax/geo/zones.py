@@ -154,6 +154,40 @@ def _source_crs(doc: Any, path: Any, fail: Callable[[str, str], Exception]) -> A
         raise fail("zones_file", str(e)) from None
 
 
+def _features(doc: Any, path: Any, fail: Callable[[str, str], Exception]) -> list:
+    """The features of a GeoJSON Feature or FeatureCollection."""
+    if isinstance(doc, dict) and doc.get("type") == "Feature":
+        return [doc]
+    if isinstance(doc, dict) and doc.get("type") == "FeatureCollection":
+        feats = doc.get("features")
+        if not isinstance(feats, list):
+            raise fail("zones_file", f"{str(path)!r}: features must be an array of Features, got {_quote(feats)}")
+        return feats
+    raise fail("zones_file", f"{str(path)!r} is not a GeoJSON Feature or FeatureCollection")
+
+
+def _local_ring(ring: np.ndarray, project: Callable, geographic: bool, where: str,
+                fail: Callable[[str, str], Exception]) -> np.ndarray:
+    """The closed ring ``ring`` of the file's coordinates, densified (:func:`densify`), in
+    the local frame (metres)."""
+    if geographic:
+        jump = np.abs(np.diff(ring[:, 0]))
+        if (jump > 180.0).any():
+            e = int(np.argmax(jump > 180.0))
+            raise fail("zones_file", (
+                f"{where}: the edge from longitude {ring[e, 0]:g} to {ring[e + 1, 0]:g} spans more "
+                "than 180 degrees; GeoJSON edges are straight in lon/lat, so it goes the long way "
+                "round: write continuous longitudes (e.g. 180.2 for -179.8)"))
+    try:
+        return densify(ring, project, CHORD_TOLERANCE_M, MAX_ADDED_VERTICES)
+    except _TooManyVertices as e:
+        raise fail("zones_file", (
+            f"{where}: following its edges within {CHORD_TOLERANCE_M:g} m in the local frame "
+            f"needs more than {MAX_ADDED_VERTICES} added vertices ({e} at the last try): the zone "
+            "is too large or too far from the origin for the local frame; clip it to the "
+            "mission area or split it")) from None
+
+
 def load_zones(path: Any, frame: LocalFrame, fail: Callable[[str, str], Exception]) -> ZoneSet:
     """Read ``path`` (GeoJSON) into a :class:`ZoneSet` in ``frame``'s coordinates.
 
@@ -167,14 +201,7 @@ def load_zones(path: Any, frame: LocalFrame, fail: Callable[[str, str], Exceptio
 
     doc = _read_json(path, fail)
     src_crs = _source_crs(doc, path, fail)
-    if isinstance(doc, dict) and doc.get("type") == "Feature":
-        feats = [doc]
-    elif isinstance(doc, dict) and doc.get("type") == "FeatureCollection":
-        feats = doc.get("features")
-        if not isinstance(feats, list):
-            raise fail("zones_file", f"{str(path)!r}: features must be an array of Features, got {_quote(feats)}")
-    else:
-        raise fail("zones_file", f"{str(path)!r} is not a GeoJSON Feature or FeatureCollection")
+    feats = _features(doc, path, fail)
     geographic = bool(src_crs.is_geographic)
     circles, polys, names = [], [], []
     for i, ft in enumerate(feats):
@@ -226,26 +253,10 @@ def load_zones(path: Any, frame: LocalFrame, fail: Callable[[str, str], Exceptio
             if len(part.interiors):
                 raise fail("zones_file", f"{pwhere}: polygon with a hole; give the zone without holes")
             ring = np.asarray(part.exterior.coords, np.float64)[:, :2]
-            if geographic:
-                jump = np.abs(np.diff(ring[:, 0]))
-                if (jump > 180.0).any():
-                    e = int(np.argmax(jump > 180.0))
-                    raise fail("zones_file", (
-                        f"{pwhere}: the edge from longitude {ring[e, 0]:g} to {ring[e + 1, 0]:g} spans more "
-                        "than 180 degrees; GeoJSON edges are straight in lon/lat, so it goes the long way "
-                        "round: write continuous longitudes (e.g. 180.2 for -179.8)"))
-            try:
-                local = densify(ring, project, CHORD_TOLERANCE_M, MAX_ADDED_VERTICES)
-            except _TooManyVertices as e:
-                raise fail("zones_file", (
-                    f"{pwhere}: following its edges within {CHORD_TOLERANCE_M:g} m in the local frame "
-                    f"needs more than {MAX_ADDED_VERTICES} added vertices ({e} at the last try): the zone "
-                    "is too large or too far from the origin for the local frame; clip it to the "
-                    "mission area or split it")) from None
-            local = local / frame.scale
-            shp = Polygon(local)
-            if not shp.is_valid:
-                raise fail("zones_file", f"{pwhere}: invalid polygon in the local frame: {explain_validity(shp)}")
+            local = _local_ring(ring, project, geographic, pwhere, fail) / frame.scale
+            if not Polygon(local).is_valid:
+                raise fail("zones_file", f"{pwhere}: invalid polygon in the local frame: "
+                                         f"{explain_validity(Polygon(local))}")
             polys.append(_ring_ccw(local))
             names.append(label + (f" part {k}" if len(parts) > 1 else ""))
     return ZoneSet(circles, polys, names)
