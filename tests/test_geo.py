@@ -221,11 +221,14 @@ def test_zones_file_circles_and_polygons(tmp_path):
     sc = scenarios.load(write_doc(tmp_path, base_doc(zones_file="zones.geojson")))
     np.testing.assert_allclose(np.asarray(sc.zones_xy)[-1], [2.0, 6.0], atol=1e-5)
     assert float(np.asarray(sc.zones_r)[-1]) == pytest.approx(0.8)
-    from uavjax.geo.zones import load_zones
+    from uavjax.geo.zones import ZONE_GROWTH_M, load_zones
 
     zs = load_zones(tmp_path / "zones.geojson", frame(ORIGIN, "km"), lambda f, w: ValueError(w))
     assert len(zs.polygons) == 3 and zs.names[0] == "feature 1 ('square')"
-    np.testing.assert_allclose(zs.polygons[0], [(3, 3), (5, 3), (5, 5), (3, 5)], atol=1e-6)
+    # grown outwards by ZONE_GROWTH_M (the true edge's allowance), corners mitred
+    g = ZONE_GROWTH_M / 1000.0
+    ring = np.roll(zs.polygons[0], -int(np.argmin(zs.polygons[0].sum(axis=1))), axis=0)
+    np.testing.assert_allclose(ring, [(3 - g, 3 - g), (5 + g, 3 - g), (5 + g, 5 + g), (3 - g, 5 + g)], atol=1e-6)
     for poly in zs.polygons:  # every ring counter-clockwise, not closed
         x, y = poly[:, 0], poly[:, 1]
         assert 0.5 * np.sum(x * np.roll(y, -1) - np.roll(x, -1) * y) > 0

@@ -14,7 +14,7 @@ from test_scenario_files import dumps
 
 from uavjax import export as E
 from uavjax import scenarios
-from uavjax.geo.zones import CHORD_TOLERANCE_M, MAX_ADDED_VERTICES
+from uavjax.geo.zones import CHORD_TOLERANCE_M, MAX_ADDED_VERTICES, ZONE_GROWTH_M
 from uavjax.polygons import unpack
 from uavjax.scenarios import ScenarioError
 
@@ -75,14 +75,16 @@ def test_long_lonlat_edges_are_followed_within_the_tolerance(tmp_path):
     (ring,) = unpack(np.asarray(sc.poly_xy), np.asarray(sc.poly_n))
     local = Polygon(np.asarray(ring, float) * 1000.0)  # km -> m
     true = true_boundary_m(BIG, sc.origin)
-    # float32 km coordinates 100 km out round to ~4 mm: that much on top of the tolerance.
-    tol = CHORD_TOLERANCE_M + 0.01
-    # Every point of the true edge lies on or inside the model's zone, within the tolerance ...
-    gaps = np.array([local.exterior.distance(Point(p)) if not local.contains(Point(p)) else 0.0 for p in true])
-    assert gaps.max() <= tol
-    # ... and the model's zone is no fatter than that: its vertices lie on the true edge.
+    # Every point of the true edge lies inside the model's zone (it is grown by ZONE_GROWTH_M,
+    # more than the chords' bulge and the float32 rounding of the ring) ...
+    inside = np.array([local.contains(Point(p)) for p in true])
+    assert inside.all(), true[~inside][:3]
+    # ... and the zone is no fatter than that growth: each edge's offset, up to a mitred
+    # corner of this near-rectangle (sqrt(2) times it).
     true_line = LineString(np.r_[true, true[:1]])
-    assert max(true_line.distance(Point(v)) for v in local.exterior.coords) <= tol
+    far = max(true_line.distance(Point(v)) for v in local.exterior.coords)
+    assert far <= ZONE_GROWTH_M * 1.5, far
+    assert min(true_line.distance(Point(p)) for p in local.exterior.coords) >= ZONE_GROWTH_M - CHORD_TOLERANCE_M - 0.01
     # The check has teeth: the chord between the file's own corners misses the edge by far.
     corners = np.c_[tmerc(sc.origin).transform(*np.asarray(BIG).T)]
     south = true[: len(true) // 4]

@@ -27,7 +27,8 @@ import numpy as np
 from uavjax.geo import GeoError, require
 from uavjax.geo.frame import LocalFrame, parse_crs
 
-__all__ = ["ZoneSet", "load_zones", "point_in_polygon", "densify", "CHORD_TOLERANCE_M", "MAX_ADDED_VERTICES"]
+__all__ = ["ZoneSet", "load_zones", "point_in_polygon", "densify", "CHORD_TOLERANCE_M", "MAX_ADDED_VERTICES",
+           "ZONE_GROWTH_M"]
 
 
 def point_in_polygon(x: float, y: float, poly: np.ndarray) -> bool:
@@ -57,6 +58,21 @@ class ZoneSet:
 CHORD_TOLERANCE_M = 0.5
 #: Most vertices densification may add to one ring; a ring that needs more is refused.
 MAX_ADDED_VERTICES = 1000
+#: How far (metres) each polygon zone is grown outwards once densified: between two of its
+#: vertices the true edge may bulge up to CHORD_TOLERANCE_M outside the chord, and the ring is
+#: then stored in float32 (a few mm at 100 km from the origin, 3 cm at 1000 km). Grown by
+#: this much, the model's zone holds the whole true zone, so a path clear of it is clear of
+#: the zone the file describes.
+ZONE_GROWTH_M = CHORD_TOLERANCE_M + 0.05
+
+
+def _grown(ring: np.ndarray, d: float) -> np.ndarray:
+    """The closed ring ``ring`` offset outwards by ``d`` (its edges moved out in parallel,
+    corners mitred: a convex corner stays one vertex, so the ring keeps its size)."""
+    from shapely.geometry import Polygon
+
+    grown = Polygon(ring).buffer(d, join_style="mitre", mitre_limit=10.0)
+    return np.asarray(grown.exterior.coords, np.float64)
 
 
 def _ring_ccw(ring: np.ndarray) -> np.ndarray:
@@ -257,6 +273,6 @@ def load_zones(path: Any, frame: LocalFrame, fail: Callable[[str, str], Exceptio
             if not Polygon(local).is_valid:
                 raise fail("zones_file", f"{pwhere}: invalid polygon in the local frame: "
                                          f"{explain_validity(Polygon(local))}")
-            polys.append(_ring_ccw(local))
+            polys.append(_ring_ccw(_grown(local, ZONE_GROWTH_M / frame.scale)))
             names.append(label + (f" part {k}" if len(parts) > 1 else ""))
     return ZoneSet(circles, polys, names)
