@@ -259,6 +259,20 @@ def test_geojson_across_the_antimeridian_is_cut_there(tmp_path):
     assert area == pytest.approx(whole, rel=1e-3)
 
 
+def test_geojson_path_that_does_not_cross_keeps_every_waypoint(tmp_path):
+    # Away from the antimeridian the LineString is the waypoints, one position each, a
+    # repeated waypoint included (export --force writes any path).
+    sc = _anti_scenario(tmp_path)
+    path = np.linspace(np.asarray(sc.start, float), np.asarray(sc.end, float), 12)[:5]
+    path = np.insert(path, 2, path[2], axis=0)  # waypoint 2 twice
+    E.export(path, sc, tmp_path / "out", formats=("geojson",), force=True)
+    line = json.loads((tmp_path / "out" / "path.geojson").read_text())["features"][0]["geometry"]
+    assert line["type"] == "LineString" and len(line["coordinates"]) == len(path)
+    pos = np.asarray(line["coordinates"], float)
+    np.testing.assert_allclose(E.geodetic_to_local(pos[:, 1], pos[:, 0], pos[:, 2], sc.origin, sc.units),
+                               path, atol=1e-6)
+
+
 def test_plan_and_waypoints_across_the_antimeridian_stay_in_range(tmp_path):
     sc = _anti_scenario(tmp_path)
     path = np.linspace(np.asarray(sc.start, float), np.asarray(sc.end, float), 12)

@@ -196,7 +196,9 @@ def _split_line(lon, lat, alt) -> list[list[list[float]]]:
     w = _sheet(u)
     parts, cur = [], [[float(u[0] - 360 * w[0]), float(lat[0]), float(alt[0])]]
     for i in range(1, len(u)):
+        cut = False
         for b in range(min(w[i - 1], w[i]) + 1, max(w[i - 1], w[i]) + 1):
+            cut = True
             x = -180.0 + 360.0 * b  # the antimeridian between sheet b - 1 and sheet b
             t = (x - u[i - 1]) / (u[i] - u[i - 1])
             la, al = lat[i - 1] + t * (lat[i] - lat[i - 1]), alt[i - 1] + t * (alt[i] - alt[i - 1])
@@ -205,7 +207,7 @@ def _split_line(lon, lat, alt) -> list[list[list[float]]]:
             parts.append(cur)
             cur = [[-180.0 if east else 180.0, float(la), float(al)]]
         pos = [float(u[i] - 360 * w[i]), float(lat[i]), float(alt[i])]
-        if pos != cur[-1]:
+        if not (cut and pos == cur[-1]):  # a waypoint on the antimeridian is its own cut point
             cur.append(pos)
     parts.append(cur)
     return [q for q in parts if len(q) >= 2]
