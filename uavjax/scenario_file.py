@@ -221,7 +221,7 @@ def _read_grid(f: _File, t: dict, base: Path, units: str, alt_m: float = 0.0) ->
         raise f.fail("terrain.file", f"z must have shape (len(y), len(x)) = {(y.size, x.size)}, got {z.shape}")
     scaled = {"x": x * xy_scale, "y": y * xy_scale, "z": z * z_scale}
     if fmt == "matplotlib" and alt_m:
-        scaled["z"] = scaled["z"] - alt_m * (1e-3 if units == "km" else 1.0)
+        scaled["z"] = scaled["z"] - alt_m * _per_metre(units)
     for key, a in scaled.items():
         field = "terrain.z_scale" if key == "z" else "terrain.xy_scale"
         if not np.all(np.abs(a) <= MAX_MAGNITUDE):
@@ -238,6 +238,11 @@ def _read_grid(f: _File, t: dict, base: Path, units: str, alt_m: float = 0.0) ->
         raise f.fail("terrain.file", _cut(str(e), 120)) from None
 
 
+def _per_metre(units: str) -> float:
+    """Scenario units per metre (the file's ``units``: km or m)."""
+    return 1e-3 if units == "km" else 1.0
+
+
 def _matplotlib_dem(f: _File, need: Any, units: str):
     """Matplotlib's sample DEM layout (``jacksboro_fault_dem.npz``): ``elevation`` rows from
     north to south, spacing ``dx``, ``dy`` in degrees, elevations in metres. The spacing is
@@ -252,7 +257,7 @@ def _matplotlib_dem(f: _File, need: Any, units: str):
         raise f.fail("terrain.file", f"dx and dy must be > 0, got {dx:g}, {dy:g}")
     dy_m = 111200.0 * dy
     dx_m = 111200.0 * dx * math.cos(math.radians(ymin))
-    to_units = 1e-3 if units == "km" else 1.0
+    to_units = _per_metre(units)
     ny, nx = elev.shape
     x = np.arange(nx) * dx_m * to_units
     y = np.arange(ny) * dy_m * to_units

@@ -16,7 +16,13 @@ from __future__ import annotations
 import importlib
 from types import ModuleType
 
-__all__ = ["GeoError", "MissingGeoPackage", "require"]
+__all__ = ["GeoError", "MissingGeoPackage", "require", "cut"]
+
+
+def cut(text: str, limit: int = 160) -> str:
+    """``text`` shortened to ``limit`` characters (with ``...``), for one-line messages that
+    quote the user's input or a library's error."""
+    return text if len(text) <= limit else text[: limit - 3] + "..."
 
 
 class GeoError(ValueError):

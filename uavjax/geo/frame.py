@@ -25,7 +25,7 @@ from typing import Any
 
 import numpy as np
 
-from uavjax.geo import GeoError, require
+from uavjax.geo import GeoError, cut, require
 
 __all__ = ["LocalFrame", "frame", "parse_crs", "UNIT_METRES", "ORIGIN_LAT_LIMIT", "scale_error"]
 
@@ -62,12 +62,8 @@ def parse_crs(text: Any, field: str = "crs") -> Any:
     try:
         pyproj.Transformer.from_crs(crs, "EPSG:4326", always_xy=True)
     except pyproj.exceptions.ProjError as e:
-        raise GeoError(f"{field}: PROJ cannot convert {text!r} to WGS84 ({_cut(str(e))})") from None
+        raise GeoError(f"{field}: PROJ cannot convert {text!r} to WGS84 ({cut(str(e))})") from None
     return crs
-
-
-def _cut(text: str, limit: int = 160) -> str:
-    return text if len(text) <= limit else text[: limit - 3] + "..."
 
 
 #: The latitudes an origin may have: at the poles east and north are undefined.
@@ -137,7 +133,7 @@ class LocalFrame:
             t = pyproj.Transformer.from_crs(crs, self.crs, always_xy=True)
         except pyproj.exceptions.ProjError as e:  # e.g. a CRS of another celestial body
             name = getattr(crs, "name", None) or str(crs)  # a pyproj or a rasterio CRS
-            raise GeoError(f"PROJ cannot convert from {name!r} to the local frame ({_cut(str(e))})") from None
+            raise GeoError(f"PROJ cannot convert from {name!r} to the local frame ({cut(str(e))})") from None
         x, y = _transform(t, np.asarray(xs, np.float64), np.asarray(ys, np.float64))
         return np.asarray(x) / self.scale, np.asarray(y) / self.scale
 

@@ -24,7 +24,7 @@ from typing import Any
 
 import numpy as np
 
-from uavjax.geo import GeoError, require
+from uavjax.geo import GeoError, cut, require
 from uavjax.geo.frame import LocalFrame, parse_crs
 
 __all__ = ["ZoneSet", "load_zones", "point_in_polygon", "densify", "CHORD_TOLERANCE_M", "MAX_ADDED_VERTICES",
@@ -129,9 +129,8 @@ def densify(ring: np.ndarray, project: Callable, tol: float, max_added: int) -> 
     raise _TooManyVertices(int(k.sum()) - len(a))  # pragma: no cover - k doubles each pass
 
 
-def _quote(value: Any, limit: int = 60) -> str:
-    text = repr(value)
-    return text if len(text) <= limit else text[: limit - 3] + "..."
+def _quote(value: Any) -> str:
+    return cut(repr(value), 60)
 
 
 def _read_json(path: Any, fail: Callable[[str, str], Exception]) -> Any:
