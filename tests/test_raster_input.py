@@ -12,6 +12,7 @@ from pathlib import Path
 
 import numpy as np
 import pyproj
+import pytest
 import rasterio
 from affine import Affine
 from test_geo import ORIGIN, base_doc, write_doc, write_tif
@@ -19,6 +20,7 @@ from test_geo import _one_line as one_line
 
 from uavjax import scenarios
 from uavjax.export import local_to_geodetic
+from uavjax.geo import raster
 from uavjax.geo.frame import frame
 from uavjax.geo.raster import MAX_GRID_NODES
 from uavjax.terrain import height
@@ -185,6 +187,78 @@ def test_plane_is_kept_exactly(tmp_path):
     sc = load(tmp_path)
     x, y = box_points(2000)
     np.testing.assert_allclose(model_m(sc, x, y), source_surface(tif, fr, x, y), atol=0.02)
+
+
+def _cell_brute(data, P0, A, B, z, step=1 / 64):
+    """The largest ``S - B0`` over the grid cell ``(u, v) = P0 + s A + t B`` (``s, t`` in
+    [0, 1]; ``z`` its corners' heights), by plain numpy sampling: a lattice in pixel
+    coordinates aligned to the pixel-centre lines (where ``S`` has its kinks), and the
+    cell's edges with their exact crossings of those lines. Between samples ``S - B0`` is
+    smooth, so the lattice misses a maximum only by curvature x step^2."""
+    def s_at(u, v):
+        j, i = np.floor(u).astype(int), np.floor(v).astype(int)
+        a, b = u - j, v - i
+        return ((data[i, j] * (1 - a) + data[i, j + 1] * a) * (1 - b)
+                + (data[i + 1, j] * (1 - a) + data[i + 1, j + 1] * a) * b)
+
+    corners = np.array([P0, P0 + A, P0 + B, P0 + A + B])
+    lo, hi = np.floor(corners.min(0) / step) * step, corners.max(0)
+    U, V = np.meshgrid(np.arange(lo[0], hi[0] + step, step), np.arange(lo[1], hi[1] + step, step))
+    st = np.linalg.solve(np.c_[A, B], np.stack([U.ravel() - P0[0], V.ravel() - P0[1]]))
+    keep = np.all((st >= 0) & (st <= 1), axis=0)
+    s, t = st[0, keep], st[1, keep]
+    for (sa, ta), (sb, tb) in (((0, 0), (1, 0)), ((1, 0), (1, 1)), ((0, 1), (1, 1)), ((0, 0), (0, 1))):
+        pa, pb = P0 + sa * A + ta * B, P0 + sb * A + tb * B
+        lam = [np.linspace(0, 1, 2001)]
+        for q in (0, 1):
+            if pb[q] != pa[q]:
+                k = np.arange(np.ceil(min(pa[q], pb[q])), np.floor(max(pa[q], pb[q])) + 1)
+                lam.append((k - pa[q]) / (pb[q] - pa[q]))
+        lam = np.concatenate(lam)
+        s, t = np.r_[s, sa + (sb - sa) * lam], np.r_[t, ta + (tb - ta) * lam]
+    u, v = P0[0] + s * A[0] + t * B[0], P0[1] + s * A[1] + t * B[1]
+    b0 = (z[0] * (1 - s) + z[1] * s) * (1 - t) + (z[2] * (1 - s) + z[3] * s) * t
+    return float(np.max(s_at(u, v) - b0))
+
+
+@pytest.mark.parametrize("scale, shear", [(0.7, 0.0), (2.3, 0.0), (1.0, 0.95)])
+def test_cell_search_is_the_cells_true_maximum(scale, shear):
+    # The per-cell search against dense sampling: never below it (the envelope's safety
+    # rests on that), and above it by no more than the sampling can miss (the envelope is
+    # tight: a bound such as "highest pixel minus lowest node" fails this by metres). Cells
+    # smaller than a pixel (0.7) and spanning several (2.3), on a grid turned by 20 degrees;
+    # and sheared (a GeoTIFF's transform may be), the one case where S - B0 can peak inside
+    # a piece (its Hessian is otherwise trace-free, never negative definite).
+    data = rough((40, 40), seed=11)
+    th = np.deg2rad(20.0)
+    A = scale * np.array([np.cos(th), np.sin(th)])
+    B = scale * np.array([-np.sin(th) + shear, np.cos(th)])
+    j, i = np.mgrid[0:7, 0:7].astype(np.float64)
+    fc, fr = 8.3 + A[0] * i + B[0] * j, 5.6 + A[1] * i + B[1] * j
+    b0 = raster._bilinear(data, fc, fr)
+    got = raster._cell_excess(data, fc, fr, b0).reshape(6, 6)
+    brute = np.array([[_cell_brute(data, np.array([fc[r, c], fr[r, c]]), A, B,
+                                   (b0[r, c], b0[r, c + 1], b0[r + 1, c], b0[r + 1, c + 1]))
+                       for c in range(6)] for r in range(6)])
+    brute = np.maximum(brute, 0.0)
+    assert np.max(brute) > 5.0  # the cells do need lifting: the test has teeth
+    # Sampling misses at most |d2 S| step^2 / 8; neighbouring pixels differ by < 600 m.
+    gap = 4 * 600.0 * (1 / 64) ** 2 / 8
+    assert np.all(got >= brute - 1e-9)
+    assert np.all(got <= brute + gap), np.max(got - brute)
+
+
+def test_cell_search_keeps_nodata():
+    # A pixel without data (NaN) inside a cell makes that cell's excess NaN (so the loader
+    # names it), and leaves the other cells alone.
+    data = rough((20, 20), seed=3)
+    data[9, 9] = np.nan
+    j, i = np.mgrid[0:7, 0:7].astype(np.float64)
+    fc, fr = 2.2 + 2.5 * i, 2.1 + 2.5 * j
+    b0 = raster._bilinear(data, fc, fr)
+    got = raster._cell_excess(data, fc, fr, b0).reshape(6, 6)
+    # Centre (9, 9) sits at u = v = 9: in cell (2, 2) (2.2 + 2.5 * 2 = 7.2 .. 9.7).
+    assert np.isnan(got[2, 2]) and np.isfinite(got).sum() >= 30
 
 
 # --------------------------------------------------------------------------- orientations

@@ -241,13 +241,17 @@ def _bilinear(data: np.ndarray, fc: np.ndarray, fr: np.ndarray) -> np.ndarray:
     """``data`` bilinear between pixel centres at centre coordinates ``(fc, fr)`` (pixel
     ``(r, c)``'s centre is at ``(c, r)``), the edge value continuing outwards; NaN spreads."""
     h, w = data.shape
-    c = np.clip(np.floor(fc), 0, max(w - 2, 0)).astype(np.intp)
-    r = np.clip(np.floor(fr), 0, max(h - 2, 0)).astype(np.intp)
+    c = np.clip(np.floor(fc), 0, max(w - 2, 0))
+    r = np.clip(np.floor(fr), 0, max(h - 2, 0))
     tc = np.clip(fc - c, 0.0, 1.0) if w > 1 else np.zeros_like(fc)
     tr = np.clip(fr - r, 0.0, 1.0) if h > 1 else np.zeros_like(fr)
-    c1, r1 = np.minimum(c + 1, w - 1), np.minimum(r + 1, h - 1)
-    top = data[r, c] * (1 - tc) + data[r, c1] * tc
-    bot = data[r1, c] * (1 - tc) + data[r1, c1] * tc
+    # Gathers from the flat array: two to three times faster than 2-D fancy indexing on the
+    # envelope's tens of millions of points, same values.
+    i = r.astype(np.intp) * w + c.astype(np.intp)
+    dc, dr = (1 if w > 1 else 0), (w if h > 1 else 0)
+    flat = data.ravel()
+    top = flat.take(i) * (1 - tc) + flat.take(i + dc) * tc
+    bot = flat.take(i + dr) * (1 - tc) + flat.take(i + (dr + dc)) * tc
     return top * (1 - tr) + bot * tr
 
 
@@ -295,28 +299,84 @@ def _cell_excess(data: np.ndarray, fc: np.ndarray, fr: np.ndarray, b0: np.ndarra
     point. Boundaries lie on the cell's four edges and on the centre lines ``u = k``,
     ``v = l`` crossing it; along each such chord ``S - B0`` is quadratic between crossings,
     so the chord's maximum is at a crossing or at a parabola's vertex. Every candidate is
-    evaluated exactly, so the result is a true value of ``S - B0`` and the largest one."""
+    evaluated exactly, so the result is a true value of ``S - B0`` and the largest one.
+
+    An edge is shared by two cells, so each is searched once (:func:`_edge_max`), and the
+    centre lines and critical points only where they fall inside a cell."""
+    ny, nx = fc.shape
+    h = _edge_max(data, fc[:, :-1], fr[:, :-1], b0[:, :-1], fc[:, 1:], fr[:, 1:], b0[:, 1:])
+    v = _edge_max(data, fc[:-1], fr[:-1], b0[:-1], fc[1:], fr[1:], b0[1:])
+    best = np.maximum(np.maximum(h[:-1], h[1:]), np.maximum(v[:, :-1], v[:, 1:]))
+    best = np.maximum(best.ravel(), 0.0)
     cells = _Cells(data, fc, fr, b0)
-    z0, o1 = np.zeros(cells.n), np.ones(cells.n)
-    best = np.zeros(cells.n)
-    for sa, ta, sb, tb in ((z0, z0, o1, z0), (o1, z0, o1, o1), (o1, o1, z0, o1), (z0, o1, z0, z0)):
-        best = np.maximum(best, cells.chord_max(sa, ta, sb, tb))
     for Q in (cells.U, cells.V):
-        best = np.maximum(best, cells.centre_line_max(Q))
-    return np.maximum(best, cells.critical_max())
+        best = cells.centre_line_max(Q, best)
+    return cells.critical_max(best)
+
+
+def _crossings(qa: np.ndarray, qb: np.ndarray) -> np.ndarray:
+    """``(n, k)``: where along each segment ``qa -> qb`` (``lam`` in ``[0, 1]``) the
+    coordinate crosses an integer; padded with 1 (a segment crosses at most
+    ``ceil(|qb - qa|)`` integers strictly between its ends, at ``floor(min) + 1, ...``)."""
+    d = np.abs(qb - qa)
+    k = max(1, int(np.max(np.ceil(np.where(np.isfinite(d), d, 0.0)), initial=0.0)))
+    m = np.floor(np.minimum(qa, qb))[:, None] + np.arange(1, k + 1)[None, :]
+    with np.errstate(divide="ignore", invalid="ignore"):
+        lam = (m - qa[:, None]) / (qb - qa)[:, None]
+    return np.where(np.isfinite(lam), np.clip(lam, 0.0, 1.0), 1.0)
+
+
+def _piece_max(at: Callable, lam: np.ndarray) -> np.ndarray:
+    """Largest value of ``at`` along each chord, ``at(lam)`` (``(n, m)`` -> ``(n, m)``)
+    being a quadratic between consecutive sorted ``lam``: every crossing, midpoint and
+    parabola vertex is evaluated."""
+    lam = np.sort(lam, axis=1)
+    f = at(lam)
+    la, lb = lam[:, :-1], lam[:, 1:]
+    fa, fb, fm = f[:, :-1], f[:, 1:], at((la + lb) / 2)
+    curv = 2 * fa + 2 * fb - 4 * fm  # q(mu) = fa + slope mu + curv mu^2 on the piece
+    slope = 4 * fm - 3 * fa - fb
+    with np.errstate(divide="ignore", invalid="ignore"):
+        mu = np.where(curv < 0, -slope / (2 * curv), 0.0)
+    mu = np.clip(np.nan_to_num(mu), 0.0, 1.0)
+    fv = at(la + mu * (lb - la))
+    return np.maximum(np.max(f, axis=1), np.maximum(np.max(fm, axis=1), np.max(fv, axis=1)))
+
+
+def _edge_max(data: np.ndarray, ua, va, za, ub, vb, zb) -> np.ndarray:
+    """Largest ``S - B0`` along grid edges from node ``a`` to node ``b`` (arrays of one
+    shape; ``u, v`` pixel-centre coordinates, ``z`` = ``B0``): on an edge both are
+    interpolated linearly between the nodes. NaN where a pixel has no data."""
+    shape = ua.shape
+    ua, va, za, ub, vb, zb = (np.ravel(q) for q in (ua, va, za, ub, vb, zb))
+    lam = np.concatenate([np.zeros((ua.size, 1)), np.ones((ua.size, 1)),
+                          _crossings(ua, ub), _crossings(va, vb)], axis=1)
+
+    def at(lm):
+        s = 1 - lm
+        return _bilinear(data, ua[:, None] * s + ub[:, None] * lm, va[:, None] * s + vb[:, None] * lm) \
+            - (za[:, None] * s + zb[:, None] * lm)
+
+    return _piece_max(at, lam).reshape(shape)
 
 
 class _Cells:
     """The grid cells of :func:`_cell_excess`: each cell's four corners (``U``, ``V`` in the
     file's pixel-centre coordinates, ``Z`` = ``B0``), flattened, and the file's pixels."""
 
-    def __init__(self, data: np.ndarray, fc: np.ndarray, fr: np.ndarray, b0: np.ndarray) -> None:
-        def corners(a):
+    def __init__(self, data: np.ndarray, fc: np.ndarray, fr: np.ndarray, b0: np.ndarray,
+                 corners: tuple | None = None) -> None:
+        def split(a):
             return (a[:-1, :-1].ravel(), a[:-1, 1:].ravel(), a[1:, :-1].ravel(), a[1:, 1:].ravel())
 
         self.data = data
-        self.U, self.V, self.Z = corners(fc), corners(fr), corners(b0)
+        self.U, self.V, self.Z = corners if corners else (split(fc), split(fr), split(b0))
         self.n = self.U[0].size
+
+    def take(self, idx: np.ndarray) -> _Cells:
+        """The cells ``idx`` only."""
+        return _Cells(self.data, None, None, None,
+                      tuple(tuple(c[idx] for c in q) for q in (self.U, self.V, self.Z)))
 
     def excess(self, s, t):
         """S - B0 at cell coordinates (s, t), shaped (n,) or (n, m)."""
@@ -330,77 +390,58 @@ class _Cells:
         return _bilinear(self.data, mix(self.U), mix(self.V)) - mix(self.Z)
 
     def chord_max(self, sa, ta, sb, tb):
-        """Largest S - B0 along the segment (sa, ta) -> (sb, tb), each (n,)."""
-        ua = self.U[0] * (1 - sa) * (1 - ta) + self.U[1] * sa * (1 - ta) + self.U[2] * (1 - sa) * ta + self.U[3] * sa * ta
-        ub = self.U[0] * (1 - sb) * (1 - tb) + self.U[1] * sb * (1 - tb) + self.U[2] * (1 - sb) * tb + self.U[3] * sb * tb
-        va = self.V[0] * (1 - sa) * (1 - ta) + self.V[1] * sa * (1 - ta) + self.V[2] * (1 - sa) * ta + self.V[3] * sa * ta
-        vb = self.V[0] * (1 - sb) * (1 - tb) + self.V[1] * sb * (1 - tb) + self.V[2] * (1 - sb) * tb + self.V[3] * sb * tb
-        lams = [np.zeros((self.n, 1)), np.ones((self.n, 1))]
-        for qa, qb in ((ua, ub), (va, vb)):
-            lo = np.floor(np.minimum(qa, qb))
-            k = int(np.nanmax(np.ceil(np.abs(qb - qa)))) + 2 if self.n else 2
-            m = lo[:, None] + np.arange(k)[None, :]
-            dq = (qb - qa)[:, None]
-            with np.errstate(divide="ignore", invalid="ignore"):
-                lam = (m - qa[:, None]) / dq
-            lams.append(np.where(np.isfinite(lam), np.clip(lam, 0.0, 1.0), 1.0))
-        lam = np.sort(np.concatenate(lams, axis=1), axis=1)
+        """Largest S - B0 along the segment (sa, ta) -> (sb, tb) in each cell, each (n,)."""
+        def corner_mix(q, s, t):
+            return q[0] * (1 - s) * (1 - t) + q[1] * s * (1 - t) + q[2] * (1 - s) * t + q[3] * s * t
+
+        ua, ub = corner_mix(self.U, sa, ta), corner_mix(self.U, sb, tb)
+        va, vb = corner_mix(self.V, sa, ta), corner_mix(self.V, sb, tb)
+        lam = np.concatenate([np.zeros((self.n, 1)), np.ones((self.n, 1)),
+                              _crossings(ua, ub), _crossings(va, vb)], axis=1)
         ds, dt = (sb - sa)[:, None], (tb - ta)[:, None]
+        return _piece_max(lambda lm: self.excess(sa[:, None] + ds * lm, ta[:, None] + dt * lm), lam)
 
-        def at(lm):
-            return self.excess(sa[:, None] + ds * lm, ta[:, None] + dt * lm)
-
-        f = at(lam)
-        la, lb = lam[:, :-1], lam[:, 1:]
-        fa, fb, fm = f[:, :-1], f[:, 1:], at((la + lb) / 2)
-        curv = 2 * fa + 2 * fb - 4 * fm  # q(mu) = fa + slope mu + curv mu^2 on the segment
-        slope = 4 * fm - 3 * fa - fb
-        with np.errstate(divide="ignore", invalid="ignore"):
-            mu = np.where(curv < 0, -slope / (2 * curv), 0.0)
-        mu = np.clip(np.nan_to_num(mu), 0.0, 1.0)
-        fv = at(la + mu * (lb - la))
-        return np.maximum(np.max(f, axis=1), np.maximum(np.max(fm, axis=1), np.max(fv, axis=1)))
-
-    def centre_line_max(self, Q):
-        """Largest S - B0 along the lines ``Q = k`` (``Q`` the cells' ``U`` or ``V``) that
-        cross each cell, with ``Q`` affine in (s, t) from three corners."""
-        n = self.n
-        z0, o1 = np.zeros(n), np.ones(n)
-        best = np.zeros(n)
+    def centre_line_max(self, Q, best):
+        """``best`` raised to the largest S - B0 along the lines ``Q = k`` (``Q`` the cells'
+        ``U`` or ``V``) that cross each cell, with ``Q`` affine in (s, t) from three corners."""
         a, b = Q[1] - Q[0], Q[2] - Q[0]
         lo = np.floor(np.minimum.reduce(Q))
-        k = int(np.nanmax(np.ceil(np.maximum.reduce(Q)) - lo)) + 1 if n else 1
+        span = np.ceil(np.maximum.reduce(Q)) - lo
+        k = int(np.max(np.where(np.isfinite(span), span, 0.0), initial=0.0)) + 1
         for i in range(k):
             c = lo + i - Q[0]  # a s + b t = c
             with np.errstate(divide="ignore", invalid="ignore"):
-                pts = [(z0, c / b), (o1, (c - a) / b), (c / a, z0), ((c - b) / a, o1)]
-            ok = [np.isfinite(ps) & np.isfinite(pt) & (ps >= -1e-12) & (ps <= 1 + 1e-12)
-                  & (pt >= -1e-12) & (pt <= 1 + 1e-12) for ps, pt in pts]
-            proj = [np.where(o, -b * ps + a * pt, np.nan) for o, (ps, pt) in zip(ok, pts, strict=True)]
-            pr = np.stack(proj)
-            valid = np.sum(np.stack(ok), axis=0) >= 1
-            sel = np.where(valid[None], pr, 0.0)
-            lo_i = np.nanargmin(np.where(np.isnan(sel), np.inf, sel), axis=0)
-            hi_i = np.nanargmax(np.where(np.isnan(sel), -np.inf, sel), axis=0)
-            S = np.stack([np.clip(np.nan_to_num(ps), 0, 1) for ps, _ in pts])
-            T = np.stack([np.clip(np.nan_to_num(pt), 0, 1) for _, pt in pts])
-            idx = np.arange(n)
-            sa, ta = np.where(valid, S[lo_i, idx], 0.0), np.where(valid, T[lo_i, idx], 0.0)
-            sb, tb = np.where(valid, S[hi_i, idx], 0.0), np.where(valid, T[hi_i, idx], 0.0)
-            best = np.maximum(best, self.chord_max(sa, ta, sb, tb))
+                pts = [(np.zeros(self.n), c / b), (np.ones(self.n), (c - a) / b),
+                       (c / a, np.zeros(self.n)), ((c - b) / a, np.ones(self.n))]
+            ok = np.stack([np.isfinite(ps) & np.isfinite(pt) & (ps >= -1e-12) & (ps <= 1 + 1e-12)
+                           & (pt >= -1e-12) & (pt <= 1 + 1e-12) for ps, pt in pts])
+            idx = np.flatnonzero(ok.any(axis=0))
+            if idx.size == 0:
+                continue
+            ok = ok[:, idx]
+            S = np.stack([np.clip(np.nan_to_num(ps[idx]), 0, 1) for ps, _ in pts])
+            T = np.stack([np.clip(np.nan_to_num(pt[idx]), 0, 1) for _, pt in pts])
+            # The crossing's two ends: its extreme points along the line's direction.
+            pr = -b[idx] * S + a[idx] * T
+            lo_i = np.argmin(np.where(ok, pr, np.inf), axis=0)
+            hi_i = np.argmax(np.where(ok, pr, -np.inf), axis=0)
+            col = np.arange(idx.size)
+            sub = self.take(idx)
+            m = sub.chord_max(S[lo_i, col], T[lo_i, col], S[hi_i, col], T[hi_i, col])
+            best[idx] = np.maximum(best[idx], m)
         return best
 
-    def critical_max(self):
-        """Largest S - B0 at the critical points inside the pieces (a strict maximum needs
-        S - B0 concave there)."""
+    def critical_max(self, best):
+        """``best`` raised to the largest S - B0 at the critical points inside the pieces (a
+        strict maximum needs S - B0 concave there)."""
         U, V, Z, data, n = self.U, self.V, self.Z, self.data, self.n
-        best = np.zeros(n)
         h, w = data.shape
         au, bu, av, bv = U[1] - U[0], U[2] - U[0], V[1] - V[0], V[2] - V[0]
         qc = Z[0] - Z[1] - Z[2] + Z[3]
         ku0, kv0 = np.floor(np.minimum.reduce(U)), np.floor(np.minimum.reduce(V))
-        ku = int(np.nanmax(np.ceil(np.maximum.reduce(U)) - ku0)) + 1 if n else 1
-        kv = int(np.nanmax(np.ceil(np.maximum.reduce(V)) - kv0)) + 1 if n else 1
+        su, sv = np.ceil(np.maximum.reduce(U)) - ku0, np.ceil(np.maximum.reduce(V)) - kv0
+        ku = int(np.max(np.where(np.isfinite(su), su, 0.0), initial=0.0)) + 1 if n else 1
+        kv = int(np.max(np.where(np.isfinite(sv), sv, 0.0), initial=0.0)) + 1 if n else 1
         for i in range(ku):
             kc = np.clip(ku0 + i, 0, max(w - 2, 0)).astype(np.intp)
             c1 = np.minimum(kc + 1, w - 1)
@@ -419,8 +460,9 @@ class _Cells:
                     ss = (-g1 * h22 + g2 * h12) / det
                     tt = (-g2 * h11 + g1 * h12) / det
                 inside = np.isfinite(ss) & np.isfinite(tt) & (ss >= 0) & (ss <= 1) & (tt >= 0) & (tt <= 1)
-                ss, tt = np.where(inside, ss, 0.0), np.where(inside, tt, 0.0)
-                best = np.maximum(best, self.excess(ss, tt))
+                idx = np.flatnonzero(inside)
+                if idx.size:
+                    best[idx] = np.maximum(best[idx], self.take(idx).excess(ss[idx], tt[idx]))
         return best
 
 
