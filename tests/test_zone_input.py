@@ -286,3 +286,29 @@ def test_plan_and_waypoints_across_the_antimeridian_stay_in_range(tmp_path):
         assert np.all(np.abs(lat_lon[:, 1]) <= 180.0) and (lat_lon[:, 1] < 0).any() and (lat_lon[:, 1] > 0).any()
         back = E.geodetic_to_local(lat_lon[:, 0], lat_lon[:, 1], 0.0, sc.origin, sc.units)
         assert np.allclose(back[:, :2], path[:, :2], atol=atol)
+
+
+def test_plan_polygon_fence_across_the_antimeridian_is_cut_there(tmp_path):
+    # QGroundControl tests a polygon fence in plain latitude/longitude: a zone across 180 goes
+    # as its parts on either side, clockwise, in -180..180, together the zone itself.
+    ring = [[179.95, -16.05], [180.05, -16.05], [180.05, -15.95], [179.95, -15.95], [179.95, -16.05]]
+    (tmp_path / "z.geojson").write_text(polygon_fc(ring))
+    doc = lonlat_doc([179.85, -16.1, 0.5], [180.15, -15.9, 1.0], [179.8, -16.2, 0.0], [180.2, -15.8, 4.0],
+                     zones_file="z.geojson")
+    p = tmp_path / "anti.toml"
+    p.write_text(dumps(doc))
+    sc = scenarios.load(p)
+    path = np.linspace(np.asarray(sc.start, float), np.asarray(sc.end, float), 12)
+    E.export(path, sc, tmp_path / "out", formats=("plan",), force=True)
+    fences = json.loads((tmp_path / "out" / "path.plan").read_text())["geoFence"]["polygons"]
+    assert len(fences) == 2 and all(f["inclusion"] is False for f in fences)
+    parts = [np.asarray(f["polygon"], float) for f in fences]  # [lat, lon]
+    for q in parts:
+        assert np.all(np.abs(q[:, 1]) <= 180.0) and np.ptp(q[:, 1]) < 0.2
+        x, y = q[:, 1], q[:, 0]
+        assert 0.5 * np.sum(x * np.roll(y, -1) - np.roll(x, -1) * y) < 0  # clockwise
+    assert {bool(np.all(q[:, 1] > 0)) for q in parts} == {True, False}  # one part each side
+    # Together the parts are the zone the model holds (the file's ring, grown by 0.55 m).
+    area = sum(Polygon(np.c_[_continuous(q[:, 1]), q[:, 0]]).area for q in parts)
+    whole = Polygon(np.c_[_continuous(np.asarray(ring)[:, 0]), np.asarray(ring)[:, 1]]).area
+    assert area == pytest.approx(whole, rel=1e-3)

@@ -297,13 +297,17 @@ def _plan_fences(scenario: Any, org) -> tuple[list[dict], list[dict]]:
                         "inclusion": False, "version": 1})
     polygons = []
     for ring in _polygons(scenario):
-        plat, plon, _ = local_to_geodetic(np.c_[ring, np.zeros(len(ring))], org, scenario.units)
-        # QGroundControl's polygon fences list their vertices clockwise, not closed.
-        polygons.append({
-            "inclusion": False,
-            "polygon": [[float(a), float(b)] for a, b in zip(plat[::-1], plon[::-1], strict=True)],
-            "version": 1,
-        })
+        closed = np.concatenate([ring, ring[:1]], axis=0)
+        plat, plon, _ = local_to_geodetic(np.c_[closed, np.zeros(len(closed))], org, scenario.units)
+        # QGroundControl tests a fence in plain latitude/longitude, so a zone across the
+        # antimeridian goes as its parts on either side (their union is the zone). Its
+        # polygon fences list their vertices clockwise, not closed.
+        for part in _split_ring(plon, plat):
+            polygons.append({
+                "inclusion": False,
+                "polygon": [[float(b), float(a)] for a, b in part[-2::-1]],
+                "version": 1,
+            })
     return circles, polygons
 
 
