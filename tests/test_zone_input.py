@@ -289,7 +289,7 @@ def test_plan_and_waypoints_across_the_antimeridian_stay_in_range(tmp_path):
 
 
 def test_plan_polygon_fence_across_the_antimeridian_is_cut_there(tmp_path):
-    # QGroundControl tests a polygon fence in plain latitude/longitude: a zone across 180 goes
+    # An autopilot tests a polygon fence in plain latitude/longitude: a zone across 180 goes
     # as its parts on either side, clockwise, in -180..180, together the zone itself.
     ring = [[179.95, -16.05], [180.05, -16.05], [180.05, -15.95], [179.95, -15.95], [179.95, -16.05]]
     (tmp_path / "z.geojson").write_text(polygon_fc(ring))

@@ -299,9 +299,10 @@ def _plan_fences(scenario: Any, org) -> tuple[list[dict], list[dict]]:
     for ring in _polygons(scenario):
         closed = np.concatenate([ring, ring[:1]], axis=0)
         plat, plon, _ = local_to_geodetic(np.c_[closed, np.zeros(len(closed))], org, scenario.units)
-        # QGroundControl tests a fence in plain latitude/longitude, so a zone across the
-        # antimeridian goes as its parts on either side (their union is the zone). Its
-        # polygon fences list their vertices clockwise, not closed.
+        # The autopilot tests a polygon fence in plain latitude/longitude (PX4's geofence is
+        # a point-in-polygon test on the degrees), so a zone across the antimeridian goes as
+        # its parts on either side (their union is the zone). QGroundControl's polygon
+        # fences list their vertices clockwise, not closed.
         for part in _split_ring(plon, plat):
             polygons.append({
                 "inclusion": False,
