@@ -166,6 +166,9 @@ def _grid_file(tmp_path, x, y, z, scale: str = "") -> str:
 
 GRID_CASES = [
     ("xy_scale 1e-300", dict(x=[0.0, 1.0, 2.0], y=[0.0, 1.0]), "xy_scale = 1e-300\n", "terrain.xy_scale"),
+    # Positive in float32 but subnormal: XLA on CPU flushes it to 0, and the heights were NaN.
+    ("xy_scale subnormal", dict(x=[0.0, 50.0, 100.0], y=[0.0, 100.0]), "xy_scale = 1e-40\n", "terrain.xy_scale"),
+    ("x steps subnormal", dict(x=[0.0, 1e-39, 2e-39], y=[0.0, 1.0]), "", "flushed to 0"),
     ("x distinct only in float64", dict(x=[0.0, 1.0, 1.0 + 1e-12], y=[0.0, 1.0]), "", "float32"),
     ("x decreasing", dict(x=[0.0, 2.0, 1.0], y=[0.0, 1.0]), "", "strictly increasing"),
     ("z scaled past 1e9", dict(x=[0.0, 1.0, 2.0], y=[0.0, 1.0]), "z_scale = 1e12\n", "terrain.z_scale"),

@@ -167,6 +167,7 @@ def test_uniform_grid_gradient_matches_search():
     [
         (([0, 1], [0, 1], np.zeros((3, 2))), "shape"),
         (([0, 0, 1], [0, 1], np.zeros((2, 3))), "strictly increasing"),
+        (([0, 1e-39, 2e-39], [0, 1], np.zeros((2, 3))), "flushes"),  # subnormal steps
         (([0], [0, 1], np.zeros((2, 1))), "at least 2"),
         (([0, 1], [0, 1], [[0, np.nan], [0, 0]]), "finite"),
     ],

@@ -16,7 +16,8 @@ from typing import Any
 import numpy as np
 
 from uavjax.scenarios import CONSTRAINT_MODELS, Scenario, ScenarioError, make, separation_problem
-from uavjax.terrain import AnalyticTerrain, GridTerrain, analytic, grid, height
+from uavjax.terrain import F32_TINY as _F32_TINY
+from uavjax.terrain import AnalyticTerrain, GridTerrain, analytic, flush_subnormal, grid, height
 
 try:  # Python >= 3.11
     import tomllib
@@ -109,7 +110,7 @@ class _File:
     def number(self, value: Any, field: str, *, lo: float | None = None, hi: float | None = None,
                lo_open: bool = False, hi_open: bool = False, mag: float = MAX_MAGNITUDE) -> float:
         """A finite number within ``[-mag, mag]`` (and ``lo``/``hi``); a bound that is open at
-        0 also refuses values that float32 rounds to 0."""
+        0 also refuses values that are 0 to the model in float32 (rounded or flushed to 0)."""
         if isinstance(value, bool) or not isinstance(value, (int, float)):
             raise self.fail(field, f"must be a number, got {_tname(value)} {_short(value)}")
         if isinstance(value, int) and abs(value) > mag:
@@ -123,8 +124,11 @@ class _File:
             raise self.fail(field, f"must be {'>' if lo_open else '>='} {lo:g}, got {v:g}")
         if hi is not None and (v >= hi if hi_open else v > hi):
             raise self.fail(field, f"must be {'<' if hi_open else '<='} {hi:g}, got {v:g}")
-        if lo == 0 and lo_open and not float(np.float32(v)) > 0:
-            raise self.fail(field, f"must be > 0 in float32, got {v:g} (rounds to 0)")
+        if lo == 0 and lo_open and not float(np.float32(v)) >= _F32_TINY:
+            # XLA on CPU flushes float32 subnormals to 0, so a positive value below the
+            # smallest normal one is 0 to the model.
+            raise self.fail(field, f"must be >= {_F32_TINY:.3g} in float32 (smaller values are "
+                                   f"flushed to 0), got {v:g}")
         return v
 
     def integer(self, value: Any, field: str, lo: int, hi: int) -> int:
@@ -227,11 +231,12 @@ def _read_grid(f: _File, t: dict, base: Path, units: str, alt_m: float = 0.0) ->
         if not np.all(np.abs(a) <= MAX_MAGNITUDE):
             raise f.fail(field, f"scaled {key} reaches {np.max(np.abs(a)):g}, beyond +-{MAX_MAGNITUDE:g}")
     for key in ("x", "y"):
-        a32 = scaled[key].astype(np.float32)
-        if not np.all(np.diff(a32) > 0):
-            k = int(np.argmax(np.diff(a32) <= 0))
+        a32 = flush_subnormal(scaled[key].astype(np.float32))
+        if not np.all(np.diff(a32) >= _F32_TINY):
+            k = int(np.argmax(np.diff(a32) < _F32_TINY))
             raise f.fail("terrain.file", f"{key} must be strictly increasing, but {key}[{k + 1}] = {a32[k + 1]:.9g}"
-                                         f" <= {key}[{k}] = {a32[k]:.9g} (in float32, after scaling)")
+                                         f" <= {key}[{k}] = {a32[k]:.9g} (in float32, after scaling, by steps of "
+                                         f"at least {_F32_TINY:.3g}; smaller ones are flushed to 0)")
     try:
         return grid(scaled["x"], scaled["y"], scaled["z"])
     except ValueError as e:  # the terrain's own checks, should any remain

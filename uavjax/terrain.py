@@ -76,6 +76,15 @@ def analytic(h, o1, o2, L1, L2) -> AnalyticTerrain:
     return AnalyticTerrain(*arrs)
 
 
+#: float32's smallest normal number: XLA on CPU flushes smaller magnitudes (subnormals) to 0.
+F32_TINY = float(np.finfo(np.float32).tiny)
+
+
+def flush_subnormal(a: np.ndarray) -> np.ndarray:
+    """``a`` (float32) with its subnormal values set to 0, as XLA on CPU computes with them."""
+    return np.where(np.abs(a) < F32_TINY, np.float32(0), a)
+
+
 def grid(x, y, z) -> GridTerrain:
     """A :class:`GridTerrain` from node coordinates and heights (cast to float32, checked)."""
     x = np.asarray(x, dtype=np.float32).reshape(-1)
@@ -85,8 +94,9 @@ def grid(x, y, z) -> GridTerrain:
         raise ValueError(f"GridTerrain needs at least 2 nodes per axis, got nx={x.size}, ny={y.size}")
     if z.shape != (y.size, x.size):
         raise ValueError(f"GridTerrain z must have shape (ny, nx) = {(y.size, x.size)}, got {z.shape}")
-    if not (np.all(np.diff(x) > 0) and np.all(np.diff(y) > 0)):
-        raise ValueError("GridTerrain x and y must be strictly increasing")
+    if not (np.all(np.diff(flush_subnormal(x)) >= F32_TINY) and np.all(np.diff(flush_subnormal(y)) >= F32_TINY)):
+        raise ValueError(f"GridTerrain x and y must be strictly increasing in float32, by steps of at least "
+                         f"{F32_TINY:.3g} (XLA on CPU flushes smaller values to 0)")
     if not (np.all(np.isfinite(x)) and np.all(np.isfinite(y)) and np.all(np.isfinite(z))):
         raise ValueError("GridTerrain x, y and z must be finite")
     kind = UniformGridTerrain if _evenly_spaced(x) and _evenly_spaced(y) else GridTerrain
