@@ -134,6 +134,8 @@ def test_numpy_height_matches_jax_height():
     ("l_max", 1.0, "l_max: must be > 1.5"),
     ("l_min", 0.0, "l_min: must be > 0"),
     ("n_peaks", (1.5, 3), "n_peaks: must hold integers"),
+    ("size", (1e10, 1e10), "size: must be two numbers in (0, 1e+09]"),
+    ("z_max", 1e12, "z_max: must be < 1e+09"),
 ])
 def test_invalid_settings_one_clear_line(field, value, words):
     with pytest.raises(mapgen.MapError) as e:
@@ -147,6 +149,19 @@ def test_unsolvable_settings_give_a_clear_error():
     s = mapgen.MapSettings(n_zones=(12, 12), zone_radius=(90.0, 100.0), zone_gap=0.0, max_attempts=3)
     with pytest.raises(mapgen.MapError, match="no solvable map in 3 draws from seed 0"):
         mapgen.generate(0, s)
+
+
+def test_huge_map_ends_in_a_clear_error_not_out_of_memory():
+    # A map a billion units wide (the largest a scenario file allows): its routes' dense
+    # polylines and terrain profiles are capped in length, so the attempt fails in seconds
+    # with a few hundred MB (the peaks fall between the profile's samples, the witness is not
+    # certified), where each arc once asked for gigabytes.
+    import resource
+    s = mapgen.MapSettings(size=(1e9, 1e9), l_max=1e8, max_attempts=1)
+    before = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss
+    with pytest.raises(mapgen.MapError, match="no solvable map in 1 draws"):
+        mapgen.generate(1, s)
+    assert resource.getrusage(resource.RUSAGE_SELF).ru_maxrss - before < 1_500_000  # KB
 
 
 def test_make_maps_script_bad_setting_is_one_line(tmp_path):

@@ -24,6 +24,7 @@ import jax.numpy as jnp
 import numpy as np
 
 from uavjax import routes
+from uavjax.scenario_file import MAX_MAGNITUDE
 from uavjax.scenarios import Scenario, make
 from uavjax.terrain import analytic
 
@@ -124,10 +125,11 @@ def _number(s: MapSettings, field: str, lo: float | None = None, hi: float | Non
 
 def _validate(s: MapSettings) -> None:
     if not (isinstance(s.size, (tuple, list)) and len(s.size) == 2
-            and all(isinstance(v, (int, float)) and not isinstance(v, bool) and v > 0
-                    and math.isfinite(v) for v in s.size)):
-        raise _fail("size", f"must be two numbers > 0, got {s.size!r}")
-    _number(s, "z_max", 0, open_=True)
+            and all(isinstance(v, (int, float)) and not isinstance(v, bool) and 0 < v <= MAX_MAGNITUDE
+                    for v in s.size)):
+        raise _fail("size", f"must be two numbers in (0, {MAX_MAGNITUDE:g}] (as a scenario file's "
+                            f"coordinates), got {s.size!r}")
+    _number(s, "z_max", 0, MAX_MAGNITUDE, open_=True)
     _range(s, "n_peaks", True, 0)
     _range(s, "peak_height", False, 0)
     _range(s, "peak_L", False, 0, lo_open=True)

@@ -34,6 +34,15 @@ _TOL = 1e-7
 # Spacing (scenario units) of the dense polylines and of the terrain samples along segments.
 _DENSE = 0.25
 _TERRAIN_STEP = 0.05
+# Most points of one dense arc, edge or terrain profile: on a map thousands of times larger
+# than the paper's the spacing grows instead of the memory (the witness is certified
+# afterwards either way, so a coarser profile can only make a map fail, never pass wrongly).
+_MAX_POINTS = 10_000
+
+
+def _count(length: float, step: float) -> int:
+    """Points every ``step`` along ``length``, at most :data:`_MAX_POINTS`."""
+    return int(min(math.ceil(length / step), _MAX_POINTS))
 
 
 class Route(NamedTuple):
@@ -118,7 +127,7 @@ class _Graph:
             self.edges.append((self.node(pid_q, -sq), self.node(pid_p, -sp), length, "line", (q, p)))
 
     def arc_clear(self, disc, a0, span):
-        n = max(2, int(math.ceil(self.R[disc] * span / _DENSE)))
+        n = max(2, _count(self.R[disc] * span, _DENSE))
         ang = a0 + span * np.linspace(0, 1, n + 1)
         pts = self.c[disc] + self.R[disc] * np.stack([np.cos(ang), np.sin(ang)], -1)
         if not (np.all(pts >= self.lo - 1e-9) and np.all(pts <= self.hi + 1e-9)):
@@ -216,7 +225,7 @@ def _densify(g: _Graph, path) -> np.ndarray:
     pts = [g.start]
     for e in path:
         _, _, length, kind, pay = g.edges[e]
-        n = max(1, int(math.ceil(length / _DENSE)))
+        n = max(1, _count(length, _DENSE))
         t = np.linspace(0, 1, n + 1)[1:]
         if kind == "line":
             p, q = pay
@@ -294,8 +303,9 @@ def _resample(points: np.ndarray, n: int) -> np.ndarray:
 
 
 def _ground(a: np.ndarray, b: np.ndarray, terrain) -> tuple[np.ndarray, np.ndarray]:
-    """Parameters ``t`` (0 at ``a``, 1 at ``b``) every ``_TERRAIN_STEP`` and the ground there."""
-    n = max(2, int(math.ceil(np.linalg.norm(b - a) / _TERRAIN_STEP)) + 1)
+    """Parameters ``t`` (0 at ``a``, 1 at ``b``) every ``_TERRAIN_STEP`` (at most
+    :data:`_MAX_POINTS`) and the ground there."""
+    n = max(2, _count(float(np.linalg.norm(b - a)), _TERRAIN_STEP) + 1)
     t = np.linspace(0.0, 1.0, n)
     q = a + t[:, None] * (b - a)
     return t, height_np(q[:, 0], q[:, 1], terrain)
