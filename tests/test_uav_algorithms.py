@@ -216,3 +216,43 @@ def test_the_two_ablations_differ(tiny_runs):
     # same seed, same sizes: DE/rand/1 and DE/best/1 around the knee make other children
     a, b = tiny_runs["ansga3-pps-de"], tiny_runs["ansga3-pps-knee"]
     assert (a.decisions != b.decisions).mean() > 0.5
+
+
+def _in_metres(sc):
+    """``sc`` with every length in metres (its peaks' L1, L2 in square metres)."""
+    t = sc.terrain
+    return scenarios.make(
+        name=sc.name + "-m", terrain=type(t)(t.h * 1000, t.o1 * 1000, t.o2 * 1000, t.L1 * 1e6, t.L2 * 1e6),
+        zones=np.c_[np.asarray(sc.zones_xy) * 1000, np.asarray(sc.zones_r) * 1000],
+        start=np.asarray(sc.start) * 1000, end=np.asarray(sc.end) * 1000,
+        lower=np.asarray(sc.lower) * 1000, upper=np.asarray(sc.upper) * 1000,
+        h_min=float(sc.h_min) * 1000, theta_max_deg=float(np.degrees(sc.theta_max)),
+        alpha_max_deg=float(np.degrees(sc.alpha_max)), l_min=float(sc.l_min) * 1000,
+        l_max=float(sc.l_max) * 1000, n_waypoints=sc.n_waypoints, units="m")
+
+
+def test_hv_is_the_same_for_a_map_in_metres():
+    # f2 is a clearance in the scenario's units. The HV reference point keeps f2's 3.5 in km
+    # (3500 m), so the same front on the same map scores the same HV in km and in metres;
+    # against (3.5, 3.5) every front in metres lay beyond it and every run scored 0.
+    from uavjax.analysis import analyse
+
+    km = scenarios.get("scenario1")
+    m = _in_metres(km)
+    rng = np.random.default_rng(0)
+    pk, pm = UAVProblem(km), UAVProblem(m)
+    # Twelve paths near the straight line, each waypoint raised and shifted at random.
+    n = km.n_waypoints
+    line = np.linspace(np.asarray(km.start, float), np.asarray(km.end, float), n)[1:-1]
+    free = line[None] + rng.normal(0.0, [3.0, 3.0, 0.0], (12, n - 2, 3)) + rng.uniform(0.5, 2.0, (12, 1, 1)) * [0, 0, 1]
+    x_km = free.reshape(1, 12, -1)
+    f = np.asarray(uav_problem.evaluate(jnp.asarray(pk.to_paths(x_km)), km).objectives)
+    hv = {}
+    for name, prob, x, scale in (("km", pk, x_km, 1.0), ("m", pm, x_km * 1000, 1000.0)):
+        res = dataclasses.make_dataclass("R", ["decisions", "objectives", "cv", "history"])(
+            x, f * np.array([1.0, scale]), np.zeros(f.shape[:2]), {})
+        hv[name] = float(analyse(res, prob, seconds_per_generation=1.0)["hv"][0])
+    assert hv["km"] > 0.3
+    assert hv["m"] == pytest.approx(hv["km"], rel=1e-5)
+    assert uavjax.api._defaults(pm, None, "auto")[2] == (3.5, 3500.0)
+    assert uavjax.api._defaults(pk, None, "auto")[2] == (3.5, 3.5)

@@ -76,10 +76,11 @@ def analyse(result, problem, seconds_per_generation: float | None = None) -> dic
     import jax.numpy as jnp
 
     from uavjax import problem as uav_problem
-    from uavjax.algorithms.uav import HV_REF
+    from uavjax.algorithms.uav import hv_ref
 
     f = jnp.asarray(result.objectives)
-    hv, front_mask, knee_idx = _front_stats()(f, jnp.asarray(result.cv), jnp.asarray(HV_REF, jnp.float32))
+    ref = jnp.asarray(hv_ref(problem.scenario), jnp.float32)
+    hv, front_mask, knee_idx = _front_stats()(f, jnp.asarray(result.cv), ref)
     hv = np.asarray(hv, np.float64)
     front_mask = np.asarray(front_mask)
     knee_idx = np.asarray(knee_idx)

@@ -311,7 +311,8 @@ def optimize(
         ``fold_in(PRNGKey(seed), i)``); checked by :func:`check_sizes` and
         :func:`check_memory` before anything is built.
       hv_ref: reference point of the per-generation HV record; ``"auto"`` = (3.5, 3.5) for a
-        scenario and none for a generic problem; ``None`` = no HV record.
+        scenario (f2's 3.5 in km: 3500 for a scenario in metres) and none for a generic
+        problem; ``None`` = no HV record.
       progress: ``progress(done, total)`` called every generation from the compiled loop.
       chunk, checkpoint_dir, resume: advance in chunks, checkpoint after each, resume (the
         checkpoint records a fingerprint of the problem's data: a resume under changed data
@@ -344,13 +345,14 @@ def _defaults(prob: Problem, algorithm: str | None, hv_ref: Any) -> tuple[bool, 
     """Whether ``prob`` is a UAV scenario, and the algorithm and HV reference point that
     :func:`optimize` takes for ``None`` and ``"auto"``: ANSGA-III-PPS and the paper's
     reference point for a scenario, NSGA-III and no HV record for a generic problem."""
-    from uavjax.algorithms.uav import HV_REF, UAVProblem
+    from uavjax.algorithms.uav import UAVProblem
+    from uavjax.algorithms.uav import hv_ref as scenario_ref
 
     is_uav = isinstance(prob, UAVProblem)
     if algorithm is None:
         algorithm = "ansga3-pps" if is_uav else "nsga3"
     if hv_ref == "auto":
-        hv_ref = HV_REF if is_uav else None
+        hv_ref = scenario_ref(prob.scenario) if is_uav else None
     return is_uav, algorithm, hv_ref
 
 

@@ -42,8 +42,15 @@ from uavjax.scenarios import Scenario
 #: Index of the no-fly-zone constraint g5 among (g1..g5): the push stage's only judge.
 NOFLY = 4
 
-#: HV reference point of Table 3.
+#: HV reference point of Table 3 (f1 a ratio; f2 a clearance, in the paper's km).
 HV_REF = (3.5, 3.5)
+
+
+def hv_ref(scenario: Scenario) -> tuple[float, float]:
+    """The HV reference point for ``scenario``: :data:`HV_REF`, its f2 (a clearance) kept at
+    3.5 km in the scenario's units, so that a map in metres is not scored against 3.5 m
+    (every front beyond it, HV 0 for every run)."""
+    return (HV_REF[0], HV_REF[1] * (1000.0 if scenario.units == "m" else 1.0))
 
 
 #: Built-in scenarios have at most 8 zones; padding to 8 lets them share compiled code.
