@@ -94,6 +94,31 @@ def test_resume_refuses_other_settings(alg, tmp_path):
         run_algorithm(alg, GENS, runs=3, seed=2, chunk=5, checkpoint_dir=str(tmp_path), resume=True)
 
 
+def _edit_checkpoint(path, edit):
+    with np.load(path) as saved:
+        arrays = {k: saved[k] for k in saved.files}
+    edit(arrays)
+    np.savez(path, **arrays)
+
+
+@pytest.mark.parametrize("label, edit, needle", [
+    ("a member dropped", lambda a: a.update(state_0=a["state_0"][:, :-1]), "state_0 is float"),
+    ("float64 state", lambda a: a.update(state_0=a["state_0"].astype(np.float64)), "state_0 is float64"),
+    ("an array missing", lambda a: a.update(meta=np.frombuffer(json.dumps(
+        {**json.loads(bytes(a["meta"]).decode()), "n_leaves": 1}).encode(), np.uint8)), "holds 1 state arrays"),
+    ("history too short", lambda a: a.update(hist_feasible_ratio=a["hist_feasible_ratio"][:, :-1]),
+     "hist_feasible_ratio has shape"),
+])
+def test_resume_refuses_a_checkpoint_that_does_not_fit(alg, tmp_path, label, edit, needle):
+    # A damaged or edited checkpoint with the right fingerprint: refused by name before the
+    # compiled program sees it (it raised XLA's "Argument types differ" from inside).
+    run_algorithm(alg, GENS, runs=3, seed=1, chunk=5, checkpoint_dir=str(tmp_path))
+    _edit_checkpoint(tmp_path / "checkpoint.npz", edit)
+    with pytest.raises(ValueError, match="does not fit this sweep") as e:
+        run_algorithm(alg, GENS, runs=3, seed=1, chunk=5, checkpoint_dir=str(tmp_path), resume=True)
+    assert needle in str(e.value)
+
+
 def test_bad_sizes_are_clear_errors(alg):
     with pytest.raises(ValueError, match="generations"):
         run_algorithm(alg, 0, runs=2)

@@ -127,9 +127,29 @@ class _Checkpoint:
                 )
             treedef = jax.tree_util.tree_structure(template)
             leaves = [data[f"state_{i}"] for i in range(meta["n_leaves"])]
-            state = jax.tree_util.tree_unflatten(treedef, [jnp.asarray(v) for v in leaves])
             hist = {k[5:]: data[k] for k in data.files if k.startswith("hist_")}
+        _check_fits(self.path, meta["t"], leaves, hist, jax.tree_util.tree_leaves(template))
+        state = jax.tree_util.tree_unflatten(treedef, [jnp.asarray(v) for v in leaves])
         return meta["t"], state, ([hist] if hist else [])
+
+
+def _check_fits(path: str, t: int, leaves: list, hist: dict, template: list) -> None:
+    """An error naming the first array of a checkpoint whose count, shape or dtype is not the
+    sweep's (a damaged or edited file would otherwise fail inside the compiled program)."""
+    def bad(what: str) -> ValueError:
+        return ValueError(f"checkpoint {path!r} does not fit this sweep: {what}; delete it to "
+                          "restart the sweep")
+
+    if len(leaves) != len(template):
+        raise bad(f"it holds {len(leaves)} state arrays, the sweep has {len(template)}")
+    for i, (v, want) in enumerate(zip(leaves, template, strict=True)):
+        if tuple(v.shape) != tuple(want.shape) or v.dtype != want.dtype:
+            raise bad(f"state_{i} is {v.dtype}{list(v.shape)}, expected {want.dtype}{list(want.shape)}")
+    runs = template[0].shape[0] if template and template[0].shape else None
+    for k, v in hist.items():
+        if v.ndim < 2 or v.shape[1] != t or (runs is not None and v.shape[0] != runs):
+            raise bad(f"hist_{k} has shape {list(v.shape)}, expected [{runs}, {t}, ...] "
+                      f"(runs, generations done)")
 
 
 def _fingerprint(settings: dict) -> str:
