@@ -234,10 +234,20 @@ def _split_ring(rlon, rlat) -> list[np.ndarray]:
     return out
 
 
-def _polygon_feature(rlon, rlat, properties: dict) -> dict:
-    """A GeoJSON ``Polygon`` feature from one closed ring's longitudes and latitudes (a
-    ``MultiPolygon`` of its parts when it crosses the antimeridian)."""
-    rings = [[[[float(a), float(b)] for a, b in r]] for r in _split_ring(rlon, rlat)]
+def _zone_parts(ring, org, units: str) -> list[np.ndarray]:
+    """A local zone ring (closed or not) as closed counter-clockwise ``[lon, lat]`` rings,
+    cut at the antimeridian (:func:`_split_ring`)."""
+    ring = np.asarray(ring, np.float64)
+    if not np.array_equal(ring[0], ring[-1]):
+        ring = np.concatenate([ring, ring[:1]], axis=0)
+    rlat, rlon, _ = local_to_geodetic(np.c_[ring, np.zeros(len(ring))], org, units)
+    return _split_ring(rlon, rlat)
+
+
+def _polygon_feature(parts: list[np.ndarray], properties: dict) -> dict:
+    """A GeoJSON ``Polygon`` feature from a zone's parts (:func:`_zone_parts`; a
+    ``MultiPolygon`` when it crosses the antimeridian)."""
+    rings = [[[[float(a), float(b)] for a, b in r]] for r in parts]
     geometry = ({"type": "Polygon", "coordinates": rings[0]} if len(rings) == 1
                 else {"type": "MultiPolygon", "coordinates": rings})
     return {"type": "Feature", "geometry": geometry, "properties": properties}
@@ -251,20 +261,16 @@ def _geojson_zones(scenario: Any, org, circle_vertices: int) -> list[dict]:
     out = []
     for i, ((cx, cy), ri) in enumerate(zip(xy, r, strict=True)):
         ring = _circle_ring(cx, cy, ri, circle_vertices)
-        rlat, rlon, _ = local_to_geodetic(
-            np.concatenate([ring, np.zeros((len(ring), 1))], axis=1), org, scenario.units
-        )
         clat, clon, _ = local_to_geodetic([cx, cy, 0.0], org, scenario.units)
-        out.append(_polygon_feature(rlon, rlat, {
+        out.append(_polygon_feature(_zone_parts(ring, org, scenario.units), {
             "name": f"no-fly zone {i}",
             "kind": "no-fly zone",
             "center": [float(clon), float(clat)],
             "radius_m": float(ri * k),
         }))
     for i, ring in enumerate(_polygons(scenario)):
-        closed = np.concatenate([ring, ring[:1]], axis=0)
-        rlat, rlon, _ = local_to_geodetic(np.c_[closed, np.zeros(len(closed))], org, scenario.units)
-        out.append(_polygon_feature(rlon, rlat, {"name": f"no-fly polygon {i}", "kind": "no-fly zone"}))
+        out.append(_polygon_feature(_zone_parts(ring, org, scenario.units),
+                                    {"name": f"no-fly polygon {i}", "kind": "no-fly zone"}))
     return out
 
 
@@ -297,13 +303,11 @@ def _plan_fences(scenario: Any, org) -> tuple[list[dict], list[dict]]:
                         "inclusion": False, "version": 1})
     polygons = []
     for ring in _polygons(scenario):
-        closed = np.concatenate([ring, ring[:1]], axis=0)
-        plat, plon, _ = local_to_geodetic(np.c_[closed, np.zeros(len(closed))], org, scenario.units)
         # The autopilot tests a polygon fence in plain latitude/longitude (PX4's geofence is
         # a point-in-polygon test on the degrees), so a zone across the antimeridian goes as
         # its parts on either side (their union is the zone). QGroundControl's polygon
         # fences list their vertices clockwise, not closed.
-        for part in _split_ring(plon, plat):
+        for part in _zone_parts(ring, org, scenario.units):
             polygons.append({
                 "inclusion": False,
                 "polygon": [[float(b), float(a)] for a, b in part[-2::-1]],
