@@ -42,7 +42,7 @@ def main() -> None:
 
     loader = mavwp.MAVWPLoader()
     n = loader.load(base + ".waypoints")
-    pts = np.array([export.geodetic_to_local(loader.wp(j).x, loader.wp(j).y, loader.wp(j).z, sc.origin)
+    pts = np.array([export.geodetic_to_local(loader.wp(j).x, loader.wp(j).y, loader.wp(j).z, sc.origin, sc.units)
                     for j in range(n)])
     cert = problem.certify(pts[None], sc)
     print(f"pymavlink read {n} waypoints; certified from the file: {bool(cert.certified[0])}"
