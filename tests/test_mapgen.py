@@ -144,6 +144,20 @@ def test_invalid_settings_one_clear_line(field, value, words):
     assert words in msg and "\n" not in msg and msg.startswith("map settings: ")
 
 
+@pytest.mark.parametrize("seed", [-3, 1.5, True, "7"])
+def test_bad_seed_one_clear_line(seed):
+    with pytest.raises(mapgen.MapError, match=r"^map settings: seed: must be an integer >= 0, got "):
+        mapgen.generate(seed)
+
+
+@pytest.mark.parametrize("end", [(10.0, 10.0), (10.1, 10.0)])
+def test_fixed_start_and_end_too_close_one_clear_line(end):
+    # Refused at once by the scenario files' rule (f1 divides by their distance), where 50
+    # draws once ended blaming the zones and peaks.
+    with pytest.raises(mapgen.MapError, match=r"^map settings: end_xy: lies 0\.?1? from start_xy"):
+        mapgen.MapSettings(placement="fixed", start_xy=(10.0, 10.0), end_xy=end)
+
+
 def test_unsolvable_settings_give_a_clear_error():
     # zones so large that the corners are walled off in every draw
     s = mapgen.MapSettings(n_zones=(12, 12), zone_radius=(90.0, 100.0), zone_gap=0.0, max_attempts=3)

@@ -25,7 +25,7 @@ import numpy as np
 
 from uavjax import routes
 from uavjax.scenario_file import MAX_MAGNITUDE
-from uavjax.scenarios import Scenario, make
+from uavjax.scenarios import Scenario, make, separation_problem
 from uavjax.terrain import analytic
 
 __all__ = ["MapSettings", "MapError", "Map", "generate", "generate_many", "to_toml",
@@ -157,6 +157,9 @@ def _validate(s: MapSettings) -> None:
             if not (isinstance(v, (tuple, list)) and len(v) == 2
                     and all(0 <= float(v[i]) <= s.size[i] for i in range(2))):
                 raise _fail(f, f"placement 'fixed' needs a point (x, y) inside the box, got {v!r}")
+        why = separation_problem((*s.start_xy, 0.0), (*s.end_xy, 0.0), (0.0, 0.0, 0.0), (*s.size, s.z_max))
+        if why:
+            raise _fail("end_xy", why.replace("path.start", "start_xy"))
     if 2 * s.corner_inset >= min(s.size):
         raise _fail("corner_inset", f"{s.corner_inset:g} leaves no room in a box of {s.size!r}")
     if s.h_min + s.end_agl >= s.z_max:
@@ -300,8 +303,11 @@ def generate(seed: int, settings: MapSettings | None = None, name: str | None = 
     """A random solvable map from ``seed`` (same seed and settings, same map).
 
     Raises:
-      MapError: no map with a witness in ``settings.max_attempts`` draws.
+      MapError: a seed that is not an integer >= 0, or no map with a witness in
+        ``settings.max_attempts`` draws.
     """
+    if isinstance(seed, bool) or not isinstance(seed, (int, np.integer)) or seed < 0:
+        raise _fail("seed", f"must be an integer >= 0, got {seed!r}")
     s = settings or MapSettings()
     rng = np.random.default_rng(seed)
     label = name or f"map-{seed}"
