@@ -145,6 +145,17 @@ def test_bad_scenario_file_one_line_naming_file_and_field(tmp_path, label, text,
     assert not out.exists() and not os.path.exists(f"{out}.partial")
 
 
+def test_upper_case_toml_is_read_as_a_file_and_other_files_are_named(tmp_path):
+    # A .TOML file is a scenario file (its bad field is reported, so it was read); a file
+    # with another suffix is not taken for a built-in's misspelling without saying why.
+    scen = write_scenario(tmp_path, _text("h_min = 0.5", "h_min = nan"), "s.TOML")
+    rc, _, err = main(scen, *TINY, "--out", tmp_path / "o")
+    assert_one_line(rc, err, "s.TOML", "limits.h_min")
+    txt = write_scenario(tmp_path, easy(), "s.txt")
+    rc, _, err = main(txt, *TINY, "--out", tmp_path / "o")
+    assert_one_line(rc, err, "s.txt", "must end in .toml")
+
+
 def test_non_utf8_file_names_the_file(tmp_path):
     scen = write_scenario(tmp_path, easy().encode() + b"\n# caf\xfc\n", "latin.toml")
     rc, _, err = main(scen, *TINY, "--out", tmp_path / "o")
@@ -189,6 +200,14 @@ def test_grid_with_nan_heights(tmp_path):
     scen = write_scenario(tmp_path, _grid_file(tmp_path, [0.0, 1.0, 2.0], [0.0, 1.0], z), "g.toml")
     rc, _, err = main(scen, *TINY, "--out", tmp_path / "o")
     assert_one_line(rc, err, "g.toml", "terrain.file", "NaN")
+
+
+def test_grid_with_complex_heights(tmp_path):
+    # NumPy would drop the imaginary part with a warning; the loader refuses the array.
+    z = np.ones((2, 3)) + 1j
+    scen = write_scenario(tmp_path, _grid_file(tmp_path, [0.0, 1.0, 2.0], [0.0, 1.0], z), "g.toml")
+    rc, _, err = main(scen, *TINY, "--out", tmp_path / "o")
+    assert_one_line(rc, err, "g.toml", "terrain.file", "array 'z'", "complex")
 
 
 def test_loader_latitude_range_is_the_exporters():

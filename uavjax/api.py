@@ -205,7 +205,7 @@ def as_problem(problem: Any, constraint_model: str | None = None) -> Problem:
     if constraint_model is not None:
         scenarios.check_model(constraint_model)
     if isinstance(problem, str):
-        if problem.endswith(".toml"):
+        if scenarios.is_file_name(problem):
             scen = with_model(scenarios.load(problem), constraint_model)
         else:
             scen = scenarios.get(problem, constraint_model=constraint_model or "safe")

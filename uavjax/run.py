@@ -204,7 +204,7 @@ def _load_scenario(name: str, model: str | None, literal_g3: bool):
     from uavjax.api import with_model
 
     try:
-        if name.endswith(".toml"):
+        if scenarios.is_file_name(name):
             scen = scenarios.load(name)
         else:
             scen = scenarios.get(name, constraint_model="safe")
@@ -373,7 +373,9 @@ def _use_cpu_devices(n: int) -> None:
 
 def _scenario_ref(name: str) -> str:
     """A built-in's name, or a file's absolute path (so a resume works from anywhere)."""
-    return os.path.abspath(name) if name.endswith(".toml") else name
+    from uavjax.scenarios import is_file_name
+
+    return os.path.abspath(name) if is_file_name(name) else name
 
 
 def _run(args, scen, folder: RunFolder, formats: list[str], argv: list[str]) -> int:

@@ -201,6 +201,8 @@ def _read_grid_arrays(f: _File, t: dict, base: Path, units: str, fmt: str):
         a = data[key]
         if not np.issubdtype(a.dtype, np.number):
             raise f.fail("terrain.file", f"array {key!r} in {_qpath(file)} is not numeric")
+        if np.issubdtype(a.dtype, np.complexfloating):
+            raise f.fail("terrain.file", f"array {key!r} in {_qpath(file)} is complex ({a.dtype}), not real")
         if not np.all(np.isfinite(a)):
             raise f.fail("terrain.file", f"array {key!r} in {_qpath(file)} has NaN or infinite values")
         return a.astype(np.float64)

@@ -14,6 +14,7 @@ from __future__ import annotations
 
 import dataclasses
 import math
+import os
 from pathlib import Path
 from typing import Any
 
@@ -242,7 +243,8 @@ def names() -> list[str]:
 def data_file(name: str) -> Path:
     """Path of the packaged TOML file of a built-in scenario (``uavjax/data/<name>.toml``)."""
     if name not in PAPER_ZONES:
-        raise ValueError(f"unknown scenario {name!r}; valid names: {', '.join(names())}")
+        hint = " (a file, but a scenario file's name must end in .toml)" if os.path.isfile(name) else ""
+        raise ValueError(f"unknown scenario {name!r}{hint}; valid names: {', '.join(names())}")
     return Path(__file__).parent / "data" / f"{name}.toml"
 
 
@@ -260,7 +262,8 @@ def get(name: str, constraint_model: str = "paper", literal_g3: bool = False) ->
       ValueError: unknown name (the message lists the valid ones) or constraint model.
     """
     if name not in PAPER_ZONES:
-        raise ValueError(f"unknown scenario {name!r}; valid names: {', '.join(names())}")
+        hint = " (a file, but a scenario file's name must end in .toml)" if os.path.isfile(name) else ""
+        raise ValueError(f"unknown scenario {name!r}{hint}; valid names: {', '.join(names())}")
     return make(
         name=name,
         terrain=analytic(**PAPER_PEAKS),
@@ -326,6 +329,11 @@ def check(scenario: Scenario) -> Scenario:
     if why:
         raise ScenarioError(f"scenario {scenario.name!r}: end: {why}")
     return scenario
+
+
+def is_file_name(name: str) -> bool:
+    """Whether the scenario ``name`` is a file (``.toml``, any case) rather than a built-in."""
+    return name.lower().endswith(".toml")
 
 
 def load(path: Any) -> Scenario:
