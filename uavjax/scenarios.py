@@ -240,11 +240,17 @@ def names() -> list[str]:
     return list(PAPER_ZONES)
 
 
-def data_file(name: str) -> Path:
-    """Path of the packaged TOML file of a built-in scenario (``uavjax/data/<name>.toml``)."""
+def _check_name(name: str) -> None:
+    """A ValueError listing the built-ins unless ``name`` is one (and saying so when it is a
+    file whose name does not end in .toml)."""
     if name not in PAPER_ZONES:
         hint = " (a file, but a scenario file's name must end in .toml)" if os.path.isfile(name) else ""
         raise ValueError(f"unknown scenario {name!r}{hint}; valid names: {', '.join(names())}")
+
+
+def data_file(name: str) -> Path:
+    """Path of the packaged TOML file of a built-in scenario (``uavjax/data/<name>.toml``)."""
+    _check_name(name)
     return Path(__file__).parent / "data" / f"{name}.toml"
 
 
@@ -261,9 +267,7 @@ def get(name: str, constraint_model: str = "paper", literal_g3: bool = False) ->
     Raises:
       ValueError: unknown name (the message lists the valid ones) or constraint model.
     """
-    if name not in PAPER_ZONES:
-        hint = " (a file, but a scenario file's name must end in .toml)" if os.path.isfile(name) else ""
-        raise ValueError(f"unknown scenario {name!r}{hint}; valid names: {', '.join(names())}")
+    _check_name(name)
     return make(
         name=name,
         terrain=analytic(**PAPER_PEAKS),
