@@ -331,14 +331,48 @@ def optimize(
       InputError: a size, the seed or the scenario is out of range.
     """
     check_sizes(runs, pop_size, generations, seed, chunk)
+    if progress is not None and not callable(progress):
+        raise InputError("progress", f"must be callable as progress(done, total), got {short(progress)}")
     prob = as_problem(problem, constraint_model)
     is_uav, algorithm, hv_ref = _defaults(prob, algorithm, hv_ref)
+    if constraint_model is not None and not is_uav:
+        raise InputError("constraint_model", "applies to UAV scenarios only, not to a generic Problem")
+    hv_ref = _check_hv_ref(hv_ref, prob.n_obj)
+    _check_keys(keys, runs)
     check_memory(runs, pop_size, generations, prob.n_var, prob.scenario if is_uav else None)
     prob = with_init(prob, init, pop_size)
     alg = registry.build(algorithm, prob, pop_size, generations, **options)
     return run_algorithm(alg, generations, runs, seed, keys=keys, hv_ref=hv_ref, progress=progress,
                          chunk=chunk, checkpoint_dir=checkpoint_dir, resume=resume,
                          settings=_settings(prob, pop_size, options, init), problem=prob)
+
+
+def _check_hv_ref(hv_ref: Any, n_obj: int) -> np.ndarray | None:
+    """``hv_ref`` as ``n_obj`` finite float32 numbers (or ``None``), else :class:`InputError`."""
+    if hv_ref is None:
+        return None
+    try:
+        ref = np.asarray(hv_ref, np.float64)
+    except (TypeError, ValueError):
+        raise InputError("hv_ref", f"must be {n_obj} finite numbers, got {short(hv_ref)}") from None
+    if ref.shape != (n_obj,) or not np.all(np.isfinite(ref.astype(np.float32))):
+        raise InputError("hv_ref", f"must be {n_obj} finite numbers (one per objective), got {short(hv_ref)}")
+    return ref.astype(np.float32)
+
+
+def _check_keys(keys: Any, runs: int) -> None:
+    """Explicit per-run keys must be raw uint32 key data ``(runs, 2)``."""
+    if keys is None:
+        return
+    import jax
+
+    dtype = getattr(keys, "dtype", None)
+    if dtype is not None and jax.dtypes.issubdtype(dtype, jax.dtypes.prng_key):
+        raise InputError("keys", "must be raw key data (runs, 2) uint32: pass jax.random.key_data(keys)")
+    a = np.asarray(keys)
+    if a.dtype != np.uint32 or a.shape != (runs, 2):
+        raise InputError("keys", f"must be uint32 of shape ({runs}, 2) (e.g. a slice of "
+                                 f"runner.run_keys(seed, total)), got {a.dtype} {a.shape}")
 
 
 def _defaults(prob: Problem, algorithm: str | None, hv_ref: Any) -> tuple[bool, str, Any]:

@@ -76,9 +76,13 @@ def normalised_cv(g: jax.Array) -> jax.Array:
     if g.shape[1] == 0:
         return jnp.zeros((g.shape[0],), jnp.float32)
     gp = jnp.maximum(g, 0.0)
-    cmax = jnp.max(gp, axis=0)
+    nan = jnp.isnan(g)
+    cmax = jnp.max(jnp.where(nan, 0.0, gp), axis=0)
     safe = jnp.where(cmax > 0, cmax, 1.0)
-    return jnp.mean(jnp.where(cmax > 0, gp / safe, 0.0), axis=1)
+    ratio = jnp.where(cmax > 0, gp / safe, 0.0)
+    # NaN (a member the problem could not evaluate) counts as twice the largest violation,
+    # worse than any member it could (at most 1), and finite, so that densities stay finite.
+    return jnp.mean(jnp.where(nan, 2.0, ratio), axis=1)
 
 
 def shift_density(F: jax.Array) -> jax.Array:

@@ -148,6 +148,9 @@ def pps_update(
     t = state.t + 1
     if valid is None:
         valid = jnp.ones(cv.shape, bool)
+    # Members the problem could not evaluate (cv = inf, see Problem.evaluate) say nothing of
+    # the front's movement or of the largest violation to relax from.
+    valid = valid & jnp.isfinite(cv)
     ideal_hist, nadir_hist, rk = _change_rate(state, t, F, params, ideal, valid)
     n_valid = jnp.maximum(jnp.sum(valid.astype(jnp.float32)), 1.0)
     rf = jnp.sum((valid & (cv <= params.feasible_tol)).astype(jnp.float32)) / n_valid
@@ -224,7 +227,8 @@ def pps_feasibility(
         push_bad = push_cv > 0.0
     else:
         push_bad = jnp.zeros(cv.shape, bool)
-    infeasible = jnp.where(state.push, push_bad, cv > state.epsilon)
+    # A member the problem could not evaluate (cv = inf) is infeasible in either stage.
+    infeasible = jnp.where(state.push, push_bad, cv > state.epsilon) | ~jnp.isfinite(cv)
     return infeasible, cv
 
 

@@ -55,13 +55,23 @@ def violation(g: jax.Array) -> jax.Array:
     return jnp.sum(jnp.maximum(g, 0.0), axis=-1)
 
 
+def _bound(label: str, value: Any) -> np.ndarray:
+    """A bound as float32, or a ValueError naming it."""
+    try:
+        return np.asarray(value, dtype=np.float32)
+    except (TypeError, ValueError):
+        raise ValueError(f"Problem {label}: must be an array of numbers, got {str(value)[:60]}") from None
+
+
 class Problem:
     """A box-bounded constrained multi-objective problem.
 
     Args:
       evaluate: maps one decision vector ``x (D,)`` to ``(f (M,), g (G,))`` or
         ``(f, g, aux)``; must be jittable and vmappable. ``g <= 0`` is feasible. A problem
-        without constraints returns ``g`` of shape ``(0,)``. With ``data`` given it is called
+        without constraints returns ``g`` of shape ``(0,)``. A member whose ``f`` or ``g``
+        holds NaN (``evaluate`` undefined there) gets ``cv = inf``: infeasible, and ranked
+        below every member the problem could evaluate, in every algorithm. With ``data`` given it is called
         as ``evaluate(x, data)``.
       lower, upper: box bounds ``(D,)``.
       name: optional label.
@@ -79,8 +89,7 @@ class Problem:
         name: str | None = None,
         data: Any = None,
     ) -> None:
-        lower = np.asarray(lower, dtype=np.float32)
-        upper = np.asarray(upper, dtype=np.float32)
+        lower, upper = _bound("lower", lower), _bound("upper", upper)
         if lower.ndim != 1 or upper.shape != lower.shape:
             raise ValueError(
                 f"Problem bounds must be 1-D and of equal shape, got lower {lower.shape} "
@@ -93,6 +102,12 @@ class Problem:
         if np.any(lower > upper):
             bad = int(np.argmax(lower > upper))
             raise ValueError(f"Problem bounds: lower[{bad}] = {lower[bad]} > upper[{bad}] = {upper[bad]}")
+        with np.errstate(over="ignore"):
+            span = upper - lower
+        if not np.all(np.isfinite(span)):
+            bad = int(np.argmax(~np.isfinite(span)))
+            raise ValueError(f"Problem bounds: upper[{bad}] - lower[{bad}] = {upper[bad]} - ({lower[bad]}) "
+                             "overflows float32 (the sample draws lower + u (upper - lower))")
         if not callable(evaluate):
             raise TypeError("Problem evaluate must be callable")
         self._evaluate = evaluate
@@ -110,10 +125,17 @@ class Problem:
             else:
                 out = jax.eval_shape(evaluate, probe, data)
         except Exception as e:  # noqa: BLE001 - re-raised with context
-            raise ValueError(f"Problem evaluate failed on a decision vector of shape {lower.shape}: {e}") from e
+            first = (str(e).strip().splitlines() or [type(e).__name__])[0]
+            raise ValueError(f"Problem evaluate failed on a decision vector of shape {lower.shape} "
+                             f"(it must be traceable by JAX: jnp operations, no float() or NumPy on "
+                             f"its input): {first}") from e
         if not isinstance(out, tuple) or len(out) not in (2, 3):
             raise ValueError("Problem evaluate must return (f, g) or (f, g, aux)")
         f, g = out[0], out[1]
+        for label, a in (("f", f), ("g", g)):
+            if not hasattr(a, "shape"):
+                raise ValueError(f"Problem evaluate must return {label} as an array, got "
+                                 f"{type(a).__name__} (wrap it in jnp.asarray or jnp.stack)")
         if len(f.shape) != 1 or f.shape[0] < 1:
             raise ValueError(f"Problem evaluate must return f of shape (M,), got {f.shape}")
         if len(g.shape) != 1:
@@ -142,7 +164,11 @@ class Problem:
         f = jnp.asarray(out[0], jnp.float32)
         g = jnp.asarray(out[1], jnp.float32)
         aux = out[2] if self.has_aux else None
-        return Population(x=x, f=f, g=g, cv=violation(g), aux=aux)
+        # A member whose objectives or constraints hold NaN (evaluate undefined there) is
+        # infeasible and the worst of all: no NaN comparison could rank or remove it.
+        broken = jnp.any(jnp.isnan(f), axis=-1) | jnp.any(jnp.isnan(g), axis=-1)
+        cv = jnp.where(broken, jnp.inf, violation(g))
+        return Population(x=x, f=f, g=g, cv=cv, aux=aux)
 
     def clip(self, x: jax.Array) -> jax.Array:
         """Clip decisions into the box."""

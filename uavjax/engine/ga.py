@@ -62,7 +62,7 @@ def _reference_layout(pop_size: int, n_obj: int):
 
 def _or_min(ideal: jax.Array, f: jax.Array) -> jax.Array:
     # Until some member counts as feasible, the ideal point is that of the members at hand.
-    return jnp.where(jnp.isfinite(ideal), ideal, jnp.min(f, axis=0))
+    return jnp.where(jnp.isfinite(ideal), ideal, jnp.nanmin(f, axis=0))
 
 
 def _nsga2_select(key, pool, infeasible, order_cv, ideal, state, n):

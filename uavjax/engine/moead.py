@@ -95,8 +95,10 @@ class PPSMoeadState(NamedTuple):
 
 
 def tchebycheff(F: jax.Array, W: jax.Array, z: jax.Array) -> jax.Array:
-    """``max_m |F_m - z_m| W_m`` row-wise (``F``, ``W`` broadcastable to ``(K, M)``)."""
-    return jnp.max(jnp.abs(F - z) * W, axis=-1)
+    """``max_m |F_m - z_m| W_m`` row-wise (``F``, ``W`` broadcastable to ``(K, M)``); +inf
+    for a member the problem could not evaluate (NaN), so that any other replaces it."""
+    v = jnp.max(jnp.abs(F - z) * W, axis=-1)
+    return jnp.where(jnp.isnan(v), jnp.inf, v)
 
 
 def archive_update(
@@ -201,7 +203,7 @@ def _init(mo: _Moead, key, data=None) -> PPSMoeadState:
     n = mo.W.shape[0]
     pop = mo.problem.evaluate(mo.problem.clip(mo.sampler(key, n)), data)
     arch, valid = archive_update(pop, jnp.zeros((n,), bool), pop, n, mo.dedupe)
-    return PPSMoeadState(pop=pop, z=jnp.min(pop.f, axis=0), handler=mo.constraints.init(pop.f.shape[1]),
+    return PPSMoeadState(pop=pop, z=jnp.nanmin(pop.f, axis=0), handler=mo.constraints.init(pop.f.shape[1]),
                          arch=arch, arch_valid=valid, t=jnp.int32(0))
 
 
@@ -236,7 +238,7 @@ def _step(mo: _Moead, state: PPSMoeadState, key, data=None) -> PPSMoeadState:
         else:
             y = mo.de(jax.random.fold_in(k_off, i), pop.x[i], pop.x[p[0]], pop.x[p[1]])
             off = mo.problem.evaluate(y[None], data)
-        z = jnp.minimum(z, off.f[0])
+        z = jnp.fmin(z, off.f[0])
         replace = _replaced(pop, off, p, mo.W[p], z, stage, ar < pool_len[i], mo.nr)
         return _put(replace, pop, off), z
 

@@ -36,4 +36,10 @@ def build(name: str, problem: Problem, pop_size: int, generations: int, **option
     """Build the algorithm registered as ``name`` for ``problem``."""
     if name not in ALGORITHMS:
         raise ValueError(f"unknown algorithm {name!r}; valid names: {', '.join(names())}")
-    return ALGORITHMS[name](problem, pop_size, generations, **options)
+    try:
+        return ALGORITHMS[name](problem, pop_size, generations, **options)
+    except TypeError as e:  # the factories forward **options to their builders
+        if "unexpected keyword argument" not in str(e):
+            raise
+        bad = str(e).rsplit("argument", 1)[-1].strip()
+        raise ValueError(f"algorithm {name!r}: unknown option {bad}") from None

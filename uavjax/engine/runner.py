@@ -85,8 +85,9 @@ def run_keys(seed: int, runs: int) -> jax.Array:
 
 def _generic_record(pop: Population, hv_ref: np.ndarray | None) -> dict:
     rec = {
-        "ideal": jnp.min(pop.f, axis=0),
-        "nadir": jnp.max(pop.f, axis=0),
+        # NaN-free: a member the problem could not evaluate has no place in either.
+        "ideal": jnp.nanmin(pop.f, axis=0),
+        "nadir": jnp.nanmax(pop.f, axis=0),
         "feasible_ratio": jnp.mean((pop.cv <= 0.0).astype(jnp.float32)),
     }
     if hv_ref is not None:

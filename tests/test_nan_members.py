@@ -1,0 +1,99 @@
+"""Members a user's problem cannot evaluate (NaN objectives or constraints): infeasible and the
+worst of all in every algorithm, never kept as feasible, never in the ideal point or the
+history.
+
+The problem below is defined on [0, 1] but returns NaN for x > 0.5: the true front is
+f = (x, 1 - x) for x in [0, 0.5]. Before, NaN members could not be ranked (every comparison
+with NaN is false), so NSGA-II kept about half of its population at x > 0.5 with f2 = NaN and
+cv = 0, and a NaN constraint counted as feasible in selection but not in ``Result.feasible``.
+"""
+
+from __future__ import annotations
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+import pytest
+
+import uavjax
+from uavjax.engine import cmoea_ms, constraints, moead
+
+
+def _nan_objective(x):
+    return jnp.stack([x[0], jnp.where(x[0] > 0.5, jnp.nan, 1.0 - x[0])]), jnp.zeros(0)
+
+
+def _nan_constraint(x):
+    return jnp.stack([x[0], 1.0 - x[0]]), jnp.stack([jnp.where(x[0] > 0.5, jnp.nan, -1.0)])
+
+
+def test_evaluate_marks_nan_members_infeasible_and_worst():
+    for fn in (_nan_objective, _nan_constraint):
+        p = uavjax.Problem(fn, [0.0], [1.0])
+        pop = p.evaluate(jnp.asarray([[0.2], [0.7]], jnp.float32))
+        assert np.asarray(pop.cv).tolist() == [0.0, np.inf]
+
+
+def test_the_algorithms_own_rules_rank_nan_last():
+    # MOEA/D's Tchebycheff value, CMOEA-MS's normalised violation, PPS's feasibility.
+    t = np.asarray(moead.tchebycheff(jnp.asarray([[0.1, jnp.nan], [0.2, 0.3]]), jnp.ones(2), jnp.zeros(2)))
+    assert t[0] == np.inf and np.isfinite(t[1])
+    cv = np.asarray(cmoea_ms.normalised_cv(jnp.asarray([[jnp.nan], [2.0], [1.0], [-1.0]])))
+    np.testing.assert_array_equal(cv, [2.0, 1.0, 0.5, 0.0])  # NaN: twice the largest
+    state = constraints.pps_init(2, constraints.PPSParams(generations=10))
+    for push in (True, False):
+        bad, _ = constraints.pps_feasibility(state._replace(push=jnp.asarray(push), epsilon=jnp.float32(1e30)),
+                                             jnp.asarray([jnp.inf, 0.0]), jnp.zeros((2, 1)))
+        assert np.asarray(bad).tolist() == [True, False]
+
+
+@pytest.mark.parametrize("fn", [_nan_objective, _nan_constraint], ids=["objective", "constraint"])
+def test_nsga2_drops_members_it_cannot_evaluate(fn):
+    r = uavjax.optimize(uavjax.Problem(fn, [0.0], [1.0]), algorithm="nsga2", pop_size=16,
+                        generations=15, runs=2, seed=0)
+    assert np.all(r.decisions[..., 0] <= 0.5)
+    assert np.all(np.isfinite(r.objectives)) and np.all(r.cv == 0.0)
+    assert np.all(np.isfinite(r.history["ideal"])) and np.all(np.isfinite(r.history["nadir"]))
+
+
+# ------------------------------------------------------------------ a generic problem's input
+
+
+def _two_objectives(x):
+    return jnp.stack([x[0], -x[0]]), jnp.zeros(0)
+
+
+@pytest.mark.parametrize("lower, upper, needle", [
+    ([-3e38], [3e38], "overflows float32"),  # each finite, the span not: every member was NaN
+    (["a"], ["b"], "Problem lower: must be an array of numbers"),
+])
+def test_problem_bounds_one_clear_line(lower, upper, needle):
+    with pytest.raises(ValueError, match=needle):
+        uavjax.Problem(_two_objectives, lower, upper)
+
+
+@pytest.mark.parametrize("fn, needle", [
+    (lambda x: ([1.0, 2.0], jnp.zeros(0)), "must return f as an array, got list"),
+    (lambda x: (jnp.stack([float(x[0]), 0.0]), jnp.zeros(0)), "must be traceable by JAX"),
+])
+def test_problem_evaluate_one_clear_line(fn, needle):
+    with pytest.raises(ValueError, match=needle) as e:
+        uavjax.Problem(fn, [0.0], [1.0])
+    assert "\n" not in str(e.value)
+
+
+@pytest.mark.parametrize("kw, needle", [
+    (dict(hv_ref=[1.0, 2.0, 3.0]), "hv_ref: must be 2 finite numbers"),
+    (dict(hv_ref=[np.nan, 10.0]), "hv_ref: must be 2 finite numbers"),
+    (dict(hv_ref="foo"), "hv_ref: must be 2 finite numbers"),
+    (dict(keys=np.zeros((2, 2), np.float32)), "keys: must be uint32 of shape (2, 2)"),
+    (dict(keys=jax.random.split(jax.random.key(0), 2)), "pass jax.random.key_data(keys)"),
+    (dict(progress=5), "progress: must be callable"),
+    (dict(constraint_model="safe"), "constraint_model: applies to UAV scenarios only"),
+    (dict(F=0.5), "algorithm 'nsga2': unknown option 'F'"),
+])
+def test_optimize_arguments_one_clear_line_before_compiling(kw, needle):
+    with pytest.raises(ValueError) as e:
+        uavjax.optimize(uavjax.Problem(_two_objectives, [0.0], [1.0]), algorithm="nsga2", pop_size=8,
+                        generations=2, runs=2, **kw)
+    assert needle in str(e.value) and "\n" not in str(e.value)
