@@ -1437,6 +1437,12 @@ def _parse(argv: list[str] | None) -> argparse.Namespace:
     for name, low in (("runs", 1), ("generations", 1), ("pop_size", 4), ("jobs", 1)):
         if getattr(a, name) < low:
             p.error(f"--{name.replace('_', '-')} must be >= {low}")
+    if not 0 <= a.seed < 2**32:
+        p.error(f"--seed must lie in 0..{2**32 - 1} (the key takes a 32-bit seed), got {a.seed}")
+    for opt in ("only", "keys", "algorithms", "scenarios", "readings"):
+        # An empty list (an unset shell variable, say) would select everything: hours of work.
+        if getattr(a, opt) is not None and not [s for s in getattr(a, opt).split(",") if s]:
+            p.error(f"--{opt}: empty list; leave the flag out to select all")
     a.only = [s for s in (a.only or "").split(",") if s] or None
     bad = [s for s in (a.only or []) if s not in tables_spec()]
     if bad:

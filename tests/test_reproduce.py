@@ -470,3 +470,24 @@ def test_figures_drawn_by_workers_equal_those_drawn_in_process(out, tmp_path):
     for rel in sorted(rels):
         with open(tmp_path / rel, "rb") as a, open(os.path.join(d, rel), "rb") as b:
             assert a.read() == b.read(), rel
+
+
+@pytest.mark.parametrize("argv, needle", [
+    (["--seed", "-1"], "--seed must lie in 0..4294967295"),
+    (["--only", ""], "--only: empty list"),  # an unset shell variable: the full reproduction
+    (["--keys", ""], "--keys: empty list"),
+    (["--scenarios", ""], "--scenarios: empty list"),
+])
+def test_bad_arguments_are_refused_before_any_work(argv, needle, capsys):
+    with pytest.raises(SystemExit) as e:
+        rep._parse(argv)
+    assert e.value.code == 2 and needle in capsys.readouterr().err
+
+
+def test_input_error_crosses_a_process_pool_as_itself():
+    import pickle
+
+    from uavjax.api import InputError
+
+    e = pickle.loads(pickle.dumps(InputError("seed", "must be >= 0")))
+    assert isinstance(e, InputError) and (e.field, e.what, str(e)) == ("seed", "must be >= 0", "seed: must be >= 0")

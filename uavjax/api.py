@@ -43,6 +43,10 @@ class InputError(ValueError):
         self.field = field
         self.what = what
 
+    def __reduce__(self):
+        # Rebuilt from its two fields, so that it crosses a process pool as itself.
+        return (type(self), (self.field, self.what))
+
 
 def short(value: Any, limit: int = 60) -> str:
     """``repr(value)`` cut to about ``limit`` characters, so that a message stays one
