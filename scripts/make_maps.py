@@ -58,6 +58,8 @@ def main(argv=None) -> int:
             n_waypoints=args.waypoints)
         if args.count < 1:
             raise mapgen.MapError(f"--count: must be >= 1, got {args.count}")
+        if os.path.exists(args.out) and not os.path.isdir(args.out):
+            raise mapgen.MapError(f"--out: {args.out!r} is a file, not a folder")
         os.makedirs(args.out, exist_ok=True)
         index = []
         for seed in range(args.first_seed, args.first_seed + args.count):

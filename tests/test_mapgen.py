@@ -186,6 +186,14 @@ def test_make_maps_script_bad_setting_is_one_line(tmp_path):
     assert len(lines) == 1 and "n_zones" in lines[0], out.stderr
 
 
+def test_make_maps_out_that_is_a_file_is_one_line(tmp_path):
+    (tmp_path / "afile").write_text("mine")
+    out = subprocess.run([sys.executable, "scripts/make_maps.py", "--out", str(tmp_path / "afile")],
+                         capture_output=True, text=True)
+    assert out.returncode == 2 and out.stderr.strip().endswith("is a file, not a folder"), out.stderr
+    assert (tmp_path / "afile").read_text() == "mine"
+
+
 def _one_zone(r, zx=150.0, zy=150.0):
     return scenarios.make(
         name="one", terrain=analytic(h=[0.0], o1=[0.0], o2=[0.0], L1=[1.0], L2=[1.0]),
