@@ -10,6 +10,8 @@ cv = 0, and a NaN constraint counted as feasible in selection but not in ``Resul
 
 from __future__ import annotations
 
+import re
+
 import jax
 import jax.numpy as jnp
 import numpy as np
@@ -75,9 +77,11 @@ def test_problem_bounds_one_clear_line(lower, upper, needle):
 @pytest.mark.parametrize("fn, needle", [
     (lambda x: ([1.0, 2.0], jnp.zeros(0)), "must return f as an array, got list"),
     (lambda x: (jnp.stack([float(x[0]), 0.0]), jnp.zeros(0)), "must be traceable by JAX"),
+    (lambda x: (jnp.stack([x[0] + 1j * x[0], 1.0 - x[0]]), jnp.zeros(0)), "real numbers, got dtype complex64"),
+    (lambda x: ({}[0], jnp.zeros(0)), "decision vector of shape (1,): KeyError: 0"),  # no JAX hint
 ])
 def test_problem_evaluate_one_clear_line(fn, needle):
-    with pytest.raises(ValueError, match=needle) as e:
+    with pytest.raises(ValueError, match=re.escape(needle)) as e:
         uavjax.Problem(fn, [0.0], [1.0])
     assert "\n" not in str(e.value)
 

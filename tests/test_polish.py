@@ -83,3 +83,15 @@ def test_infeasible_result_is_rejected(sc1):
     assert r.after_cv > 0
     np.testing.assert_array_equal(r.path, p)  # the input comes back unchanged
     assert r.after_objectives[0] < r.before_objectives[0]  # the candidate did get shorter
+
+
+def test_cli_polish_reports_whether_the_path_it_hands_out_is_certified(sc1):
+    # The CLI's record of --polish names the certificate of both paths, and the printed line
+    # says which one applies to the path handed out (the polished one, when kept).
+    import argparse
+
+    from uavjax import run as cli
+
+    rep = cli._polish(argparse.Namespace(polish=True), sc1, kinked(sc1))
+    assert rep["accepted"] and rep["before_certified"] is True and rep["after_certified"] is True
+    assert bool(problem.certify(rep["path"], sc1).certified)

@@ -408,6 +408,9 @@ def _run(args, scen, folder: RunFolder, formats: list[str], argv: list[str]) -> 
     polish_report = _polish(args, scen, chosen) if chosen is not None else None
     if polish_report is not None and polish_report["accepted"]:
         chosen = np.asarray(polish_report.pop("path"))
+        # The record describes the path handed out: the polished one.
+        if isinstance(note, dict) and "certified" in note:
+            note = {**note, "certified": polish_report["after_certified"], "polished": True}
     elif polish_report is not None:
         polish_report.pop("path")
     summary = _summary(args, label, scen, result, info, note, polish_report, t_wall)
@@ -463,9 +466,12 @@ def _polish(args, scen, chosen) -> dict | None:
     print(f"  polish: f1 {pr.before_objectives[0]:.4f} -> {pr.after_objectives[0]:.4f}, "
           f"f2 {pr.before_objectives[1]:.4f} -> {pr.after_objectives[1]:.4f}, "
           f"cv {float(pr.before_cv):.4g} -> {float(pr.after_cv):.4g}: "
-          f"{'kept' if pr.accepted else 'rejected, original path kept'}")
+          f"{'kept' if pr.accepted else 'rejected, original path kept'} "
+          f"({'' if (pr.after_certified if pr.accepted else pr.before_certified) else 'NOT '}certified)")
     return {
         "accepted": bool(pr.accepted),
+        "before_certified": bool(pr.before_certified),
+        "after_certified": bool(pr.after_certified),
         "before": {"objectives": np.asarray(pr.before_objectives).tolist(), "cv": float(pr.before_cv)},
         "after": {"objectives": np.asarray(pr.after_objectives).tolist(), "cv": float(pr.after_cv)},
         "path": np.asarray(pr.path),

@@ -125,10 +125,11 @@ class Problem:
             else:
                 out = jax.eval_shape(evaluate, probe, data)
         except Exception as e:  # noqa: BLE001 - re-raised with context
-            first = (str(e).strip().splitlines() or [type(e).__name__])[0]
-            raise ValueError(f"Problem evaluate failed on a decision vector of shape {lower.shape} "
-                             f"(it must be traceable by JAX: jnp operations, no float() or NumPy on "
-                             f"its input): {first}") from e
+            first = (str(e).strip().splitlines() or [""])[0]
+            hint = (" (it must be traceable by JAX: jnp operations, no float() or NumPy on its input)"
+                    if isinstance(e, jax.errors.JAXTypeError) or "Tracer" in type(e).__name__ + first else "")
+            raise ValueError(f"Problem evaluate failed on a decision vector of shape {lower.shape}{hint}: "
+                             f"{type(e).__name__}: {first}") from e
         if not isinstance(out, tuple) or len(out) not in (2, 3):
             raise ValueError("Problem evaluate must return (f, g) or (f, g, aux)")
         f, g = out[0], out[1]
@@ -136,6 +137,8 @@ class Problem:
             if not hasattr(a, "shape"):
                 raise ValueError(f"Problem evaluate must return {label} as an array, got "
                                  f"{type(a).__name__} (wrap it in jnp.asarray or jnp.stack)")
+            if not jnp.issubdtype(a.dtype, jnp.number) or jnp.issubdtype(a.dtype, jnp.complexfloating):
+                raise ValueError(f"Problem evaluate must return {label} as real numbers, got dtype {a.dtype}")
         if len(f.shape) != 1 or f.shape[0] < 1:
             raise ValueError(f"Problem evaluate must return f of shape (M,), got {f.shape}")
         if len(g.shape) != 1:

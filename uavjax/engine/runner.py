@@ -124,7 +124,7 @@ class _Checkpoint:
             if meta["fingerprint"] != self.fingerprint:
                 raise ValueError(
                     f"checkpoint in {self.directory!r} was made with other settings; "
-                    "resume with the same algorithm, sizes, seed and options"
+                    "resume with the same algorithm, sizes, seed, options and problem data"
                 )
             treedef = jax.tree_util.tree_structure(template)
             leaves = [data[f"state_{i}"] for i in range(meta["n_leaves"])]
