@@ -95,6 +95,7 @@ def test_problem_evaluate_one_clear_line(fn, needle):
     (dict(progress=5), "progress: must be callable"),
     (dict(constraint_model="safe"), "constraint_model: applies to UAV scenarios only"),
     (dict(F=0.5), "algorithm 'nsga2': unknown option 'F'"),
+    (dict(eta_c=float("nan")), "algorithm 'nsga2': option eta_c must be finite, got nan"),
 ])
 def test_optimize_arguments_one_clear_line_before_compiling(kw, needle):
     with pytest.raises(ValueError) as e:

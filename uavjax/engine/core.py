@@ -71,8 +71,8 @@ class Problem:
         ``(f, g, aux)``; must be jittable and vmappable. ``g <= 0`` is feasible. A problem
         without constraints returns ``g`` of shape ``(0,)``. A member whose ``f`` or ``g``
         holds NaN (``evaluate`` undefined there) gets ``cv = inf``: infeasible, and ranked
-        below every member the problem could evaluate, in every algorithm. With ``data`` given it is called
-        as ``evaluate(x, data)``.
+        below every member the problem could evaluate, in every algorithm. With ``data``
+        given it is called as ``evaluate(x, data)``.
       lower, upper: box bounds ``(D,)``.
       name: optional label.
       data: optional pytree of arrays the evaluation reads (e.g. a scenario): the default

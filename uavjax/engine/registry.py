@@ -13,6 +13,7 @@ own, put it in the dict: ``registry.ALGORITHMS["mine"] = factory``.
 
 from __future__ import annotations
 
+import math
 from collections.abc import Callable
 
 from uavjax.algorithms.uav import ALGORITHMS as _UAV
@@ -36,6 +37,9 @@ def build(name: str, problem: Problem, pop_size: int, generations: int, **option
     """Build the algorithm registered as ``name`` for ``problem``."""
     if name not in ALGORITHMS:
         raise ValueError(f"unknown algorithm {name!r}; valid names: {', '.join(names())}")
+    for k, v in options.items():
+        if isinstance(v, float) and not math.isfinite(v):
+            raise ValueError(f"algorithm {name!r}: option {k} must be finite, got {v}")
     try:
         return ALGORITHMS[name](problem, pop_size, generations, **options)
     except TypeError as e:  # the factories forward **options to their builders
