@@ -342,7 +342,6 @@ def optimize(
     if constraint_model is not None and not is_uav:
         raise InputError("constraint_model", "applies to UAV scenarios only, not to a generic Problem")
     hv_ref = _check_hv_ref(hv_ref, prob.n_obj)
-    _check_keys(keys, runs)
     check_memory(runs, pop_size, generations, prob.n_var, prob.scenario if is_uav else None)
     prob = with_init(prob, init, pop_size)
     alg = registry.build(algorithm, prob, pop_size, generations, **options)
@@ -362,21 +361,6 @@ def _check_hv_ref(hv_ref: Any, n_obj: int) -> np.ndarray | None:
     if ref.shape != (n_obj,) or not np.all(np.isfinite(ref.astype(np.float32))):
         raise InputError("hv_ref", f"must be {n_obj} finite numbers (one per objective), got {short(hv_ref)}")
     return ref.astype(np.float32)
-
-
-def _check_keys(keys: Any, runs: int) -> None:
-    """Explicit per-run keys must be raw uint32 key data ``(runs, 2)``."""
-    if keys is None:
-        return
-    import jax
-
-    dtype = getattr(keys, "dtype", None)
-    if dtype is not None and jax.dtypes.issubdtype(dtype, jax.dtypes.prng_key):
-        raise InputError("keys", "must be raw key data (runs, 2) uint32: pass jax.random.key_data(keys)")
-    a = np.asarray(keys)
-    if a.dtype != np.uint32 or a.shape != (runs, 2):
-        raise InputError("keys", f"must be uint32 of shape ({runs}, 2) (e.g. a slice of "
-                                 f"runner.run_keys(seed, total)), got {a.dtype} {a.shape}")
 
 
 def _defaults(prob: Problem, algorithm: str | None, hv_ref: Any) -> tuple[bool, str, Any]:

@@ -325,9 +325,16 @@ def _compiled(algorithm, cache_key, compile_args: tuple, functions: Callable[[],
 
 def _sweep_keys(keys, seed: int, runs: int, padded: int, mesh):
     """The per-run keys, padded with copies of the last one, and the keys of ``init``."""
-    keys = run_keys(seed, runs) if keys is None else jnp.asarray(keys)
-    if keys.shape != (runs, 2):
-        raise ValueError(f"keys must have shape ({runs}, 2), got {keys.shape}")
+    if keys is None:
+        keys = run_keys(seed, runs)
+    else:
+        dtype = getattr(keys, "dtype", None)
+        if dtype is not None and jax.dtypes.issubdtype(dtype, jax.dtypes.prng_key):
+            raise ValueError("keys: must be raw key data (runs, 2) uint32: pass jax.random.key_data(keys)")
+        keys = jnp.asarray(keys)
+        if keys.dtype != jnp.uint32 or keys.shape != (runs, 2):
+            raise ValueError(f"keys: must be uint32 of shape ({runs}, 2) (e.g. a slice of "
+                             f"run_keys(seed, total)), got {keys.dtype} {keys.shape}")
     if padded > runs:  # the padding runs are dropped at the end
         keys = jnp.concatenate([keys, jnp.repeat(keys[-1:], padded - runs, axis=0)], axis=0)
     if mesh is not None:
