@@ -307,9 +307,10 @@ def test_empty_out_is_refused_not_replaced_by_the_default(tmp_path, monkeypatch)
         assert sorted(os.listdir(tmp_path)) == ["easy.toml"]
 
 
-def test_scenario_file_with_l_min_zero_is_refused(tmp_path):
+@pytest.mark.parametrize("value", ["0.0", "1e-40"])  # 1e-40: a float32 subnormal, 0 to XLA
+def test_scenario_file_with_l_min_zero_is_refused(tmp_path, value):
     """A leg of length 0 has no heading, so the turns at its ends could not be certified."""
-    scen = write_scenario(tmp_path, easy().replace("l_min = 0.001\n", "l_min = 0.0\n"))
+    scen = write_scenario(tmp_path, easy().replace("l_min = 0.001\n", f"l_min = {value}\n"))
     rc, _, err = main(scen, *TINY, "--out", tmp_path / "run")
     assert_one_line(rc, err, "easy.toml", "limits.l_min", "must be > 0")
     assert sorted(os.listdir(tmp_path)) == ["easy.toml"]

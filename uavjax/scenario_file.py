@@ -408,9 +408,10 @@ def _read_limits(f: _File, doc: dict) -> dict:
         "l_min": f.number(li["l_min"], "limits.l_min", lo=0),
         "l_max": f.number(li["l_max"], "limits.l_max", lo=0, lo_open=True),
     }
-    if not float(np.float32(out["l_min"])) > 0:
+    if not float(np.float32(out["l_min"])) >= _F32_TINY:  # the rule of number()'s open 0
         raise f.fail("limits.l_min", f"must be > 0 (a leg of length 0 has no heading, so certify cannot "
-                                     f"check the turns at its ends), got {out['l_min']:g}")
+                                     f"check the turns at its ends; at least {_F32_TINY:.3g} in float32, "
+                                     f"below which values are flushed to 0), got {out['l_min']:g}")
     if not float(np.float32(math.radians(out["alpha_max_deg"]))) < math.pi / 2:
         raise f.fail("limits.alpha_max_deg", f"must be < 90 in float32, got {out['alpha_max_deg']!r} (rounds to 90)")
     if not out["l_max"] > out["l_min"]:
