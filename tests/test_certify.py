@@ -325,7 +325,8 @@ def test_scenarios_with_legs_that_may_have_no_heading_are_refused():
         scenarios.check(scenarios.get(name, "safe"))
         scenarios.check(scenarios.load(scenarios.data_file(name)))
     s = scenarios.get("scenario1", "safe")
-    with pytest.raises(scenarios.ScenarioError, match="l_min: must be > 0"):
-        scenarios.check(s.replace(l_min=np.float32(0.0)))
+    for tiny in (0.0, 1e-40):  # 1e-40: a float32 subnormal, which XLA on CPU reads as 0
+        with pytest.raises(scenarios.ScenarioError, match="l_min: must be > 0"):
+            scenarios.check(s.replace(l_min=np.float32(tiny)))
     with pytest.raises(scenarios.ScenarioError, match="alpha_max: must lie strictly between"):
         scenarios.check(s.replace(alpha_max=np.float32(math.pi / 2)))

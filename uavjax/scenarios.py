@@ -22,7 +22,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from uavjax.terrain import AnalyticTerrain, GridTerrain, analytic
+from uavjax.terrain import F32_TINY, AnalyticTerrain, GridTerrain, analytic
 
 __all__ = [
     "Scenario",
@@ -322,7 +322,7 @@ def check(scenario: Scenario) -> Scenario:
     # Every leg the model calls feasible is then at least l_min cos(alpha_max) > 0 long
     # horizontally: it has a heading, so certify can measure the turns at its ends.
     l_min = float(np.asarray(scenario.l_min, np.float64))
-    if not l_min > 0:
+    if not float(np.float32(l_min)) >= F32_TINY:  # below it XLA on CPU computes with 0
         raise ScenarioError(f"scenario {scenario.name!r}: l_min: must be > 0 (a leg of length 0 has "
                             f"no heading, so its turns cannot be checked), got {l_min:g}")
     alpha = float(np.asarray(scenario.alpha_max, np.float64))
