@@ -15,6 +15,9 @@ from typing import Any
 
 import numpy as np
 
+# The latitudes an origin may have (the frame and the exporters refuse the poles, where east
+# and north are undefined); checked at load time so a file fails early. No geo package needed.
+from uavjax.geo.frame import ORIGIN_LAT_LIMIT
 from uavjax.scenarios import CONSTRAINT_MODELS, Scenario, ScenarioError, make, separation_problem
 from uavjax.terrain import F32_TINY as _F32_TINY
 from uavjax.terrain import AnalyticTerrain, GridTerrain, analytic, flush_subnormal, grid, height
@@ -31,9 +34,6 @@ MAX_MAGNITUDE = 1e9
 #: population; these bound each alone).
 MAX_WAYPOINTS = 1000
 MAX_SAMPLES = 10_000
-#: The latitudes the exporters can place an origin at (``uavjax.export`` refuses the poles,
-#: where east and north are undefined); checked at load time so a file fails early.
-ORIGIN_LAT_LIMIT = 89.0
 #: Longest value quoted in a message.
 _QUOTE = 60
 
