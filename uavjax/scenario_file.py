@@ -17,6 +17,7 @@ import numpy as np
 
 # The latitudes an origin may have (the frame and the exporters refuse the poles, where east
 # and north are undefined); checked at load time so a file fails early. No geo package needed.
+from uavjax.geo import cut
 from uavjax.geo.frame import ORIGIN_LAT_LIMIT
 from uavjax.scenarios import CONSTRAINT_MODELS, Scenario, ScenarioError, make, separation_problem
 from uavjax.terrain import F32_TINY as _F32_TINY
@@ -66,7 +67,7 @@ _REQUIRED = {
 
 
 def _cut(text: str, limit: int = _QUOTE) -> str:
-    return text if len(text) <= limit else text[: limit - 3] + "..."
+    return cut(text, limit)
 
 
 def _qpath(path: Any) -> str:
