@@ -17,6 +17,8 @@ import sys
 
 def _pair(kind):
     def parse(text: str):
+        if text.strip().startswith("-"):  # every pair here is a count or a size: none negative
+            raise argparse.ArgumentTypeError(f"must be >= 0 (LOW-HIGH or one value), got {text!r}")
         lo, _, hi = text.partition("-")
         hi = hi or lo
         try:

@@ -134,8 +134,12 @@ def test_numpy_height_matches_jax_height():
     ("l_max", 1.0, "l_max: must be > 1.5"),
     ("l_min", 0.0, "l_min: must be > 0"),
     ("n_peaks", (1.5, 3), "n_peaks: must hold integers"),
-    ("size", (1e10, 1e10), "size: must be two numbers in (0, 1e+09]"),
+    ("size", (1e10, 1e10), "size: must be two numbers in [1.18e-38, 1e+09]"),
     ("z_max", 1e12, "z_max: must be < 1e+09"),
+    # positive, but 0 once XLA on CPU flushes float32 subnormals: refused like a file's
+    ("l_min", 1e-40, "l_min: must be >= 1.18e-38 in float32"),
+    ("zone_radius", (1e-40, 1.0), "zone_radius: must be >= 1.18e-38 in float32"),
+    ("size", (1e-40, 10.0), "size: must be two numbers in [1.18e-38, 1e+09]"),
 ])
 def test_invalid_settings_one_clear_line(field, value, words):
     with pytest.raises(mapgen.MapError) as e:
@@ -184,6 +188,15 @@ def test_make_maps_script_bad_setting_is_one_line(tmp_path):
     assert out.returncode == 2
     lines = out.stderr.strip().splitlines()
     assert len(lines) == 1 and "n_zones" in lines[0], out.stderr
+
+
+def test_make_maps_negative_count_is_named(tmp_path):
+    """``--zones=-1`` read as the range "" to "1" and was blamed on the LOW-HIGH format."""
+    out = subprocess.run([sys.executable, "scripts/make_maps.py", "--out", str(tmp_path),
+                          "--zones=-1"], capture_output=True, text=True)
+    assert out.returncode == 2 and out.stderr.strip().splitlines()[-1].endswith(
+        "argument --zones: must be >= 0 (LOW-HIGH or one value), got '-1'"), out.stderr
+    assert not any(tmp_path.iterdir())
 
 
 def test_make_maps_out_that_is_a_file_is_one_line(tmp_path):

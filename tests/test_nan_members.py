@@ -68,6 +68,8 @@ def _two_objectives(x):
 @pytest.mark.parametrize("lower, upper, needle", [
     ([-3e38], [3e38], "overflows float32"),  # each finite, the span not: every member was NaN
     (["a"], ["b"], "Problem lower: must be an array of numbers"),
+    (None, None, "Problem lower: must be an array of numbers, got None"),  # was "shapes ()"
+    ([0.0], None, "Problem upper: must be an array of numbers, got None"),
 ])
 def test_problem_bounds_one_clear_line(lower, upper, needle):
     with pytest.raises(ValueError, match=needle):

@@ -85,7 +85,7 @@ def test_infeasible_result_is_rejected(sc1):
     assert r.after_objectives[0] < r.before_objectives[0]  # the candidate did get shorter
 
 
-def test_cli_polish_reports_whether_the_path_it_hands_out_is_certified(sc1):
+def test_cli_polish_reports_whether_the_path_it_hands_out_is_certified(sc1, capsys):
     # The CLI's record of --polish names the certificate of both paths, and the printed line
     # says which one applies to the path handed out (the polished one, when kept).
     import argparse
@@ -95,3 +95,16 @@ def test_cli_polish_reports_whether_the_path_it_hands_out_is_certified(sc1):
     rep = cli._polish(argparse.Namespace(polish=True), sc1, kinked(sc1))
     assert rep["accepted"] and rep["before_certified"] is True and rep["after_certified"] is True
     assert bool(problem.certify(rep["path"], sc1).certified)
+    assert capsys.readouterr().out.rstrip().endswith(": kept (certified)")
+
+    # A path that is not certified (inside the mountains) and that polishing cannot repair
+    # comes back as it was, and the line says so: the warning is not lost to the "kept" case.
+    low = kinked(sc1, low=True)
+    assert not bool(problem.certify(low, sc1).certified)
+    rep = cli._polish(argparse.Namespace(polish=True), sc1, low)
+    out = capsys.readouterr().out.rstrip()
+    # cv 3.65 -> 0.71: better, still infeasible, so rejected (measured; the same every run)
+    assert not rep["accepted"] and rep["before_certified"] is False, rep
+    assert out.endswith("rejected, original path kept (NOT certified)"), out
+    np.testing.assert_array_equal(rep["path"], low)
+    assert cli._polish(argparse.Namespace(polish=False), sc1, low) is None

@@ -329,7 +329,8 @@ def optimize(
         geometric routes around the zones, :mod:`uavjax.algorithms.seeding`, the rest as the
         paper draws them) or ``"paper"`` (uniform in the box, Shen et al.). A generic
         problem has no map: both give the uniform sample.
-      **options: algorithm options (e.g. ``F``, ``local_rate``, ``tc_ratio``).
+      **options: algorithm options (e.g. ``F``, ``local_rate``, ``tc_ratio``), each checked
+        before compiling; docs/options.md lists them with their ranges.
 
     Raises:
       InputError: a size, the seed or the scenario is out of range.

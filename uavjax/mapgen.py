@@ -26,7 +26,7 @@ import numpy as np
 from uavjax import routes
 from uavjax.scenario_file import MAX_MAGNITUDE
 from uavjax.scenarios import Scenario, make, separation_problem
-from uavjax.terrain import analytic
+from uavjax.terrain import F32_TINY, analytic
 
 __all__ = ["MapSettings", "MapError", "Map", "generate", "generate_many", "to_toml",
            "pad_peaks", "pad_zones", "check_path", "witness", "PLACEMENTS"]
@@ -98,6 +98,15 @@ def _fail(field: str, what: str) -> MapError:
     return MapError(f"map settings: {field}: {what}")
 
 
+# A value that must be > 0 must stay > 0 in the compiled model, as in a scenario file: XLA on
+# CPU flushes float32 subnormals to 0.
+_TINY_WHY = f"must be >= {F32_TINY:.3g} in float32 (smaller values are flushed to 0)"
+
+
+def _normal(v: float) -> bool:
+    return float(np.float32(v)) >= F32_TINY
+
+
 def _range(s: MapSettings, field: str, integer: bool, lo: float, lo_open: bool = False) -> None:
     v = getattr(s, field)
     if not (isinstance(v, (tuple, list)) and len(v) == 2):
@@ -108,6 +117,8 @@ def _range(s: MapSettings, field: str, integer: bool, lo: float, lo_open: bool =
             raise _fail(field, f"must hold {'integers' if integer else 'finite numbers'}, got {v!r}")
         if x < lo or (lo_open and x == lo):
             raise _fail(field, f"values must be {'>' if lo_open else '>='} {lo:g}, got {v!r}")
+        if lo == 0 and lo_open and not _normal(x):
+            raise _fail(field, _TINY_WHY + f", got {v!r}")
     if v[0] > v[1]:
         raise _fail(field, f"low {v[0]:g} > high {v[1]:g}")
 
@@ -119,6 +130,8 @@ def _number(s: MapSettings, field: str, lo: float | None = None, hi: float | Non
         raise _fail(field, f"must be a finite number, got {v!r}")
     if lo is not None and (v < lo or (open_ and v == lo)):
         raise _fail(field, f"must be {'>' if open_ else '>='} {lo:g}, got {v:g}")
+    if lo == 0 and open_ and not _normal(v):
+        raise _fail(field, _TINY_WHY + f", got {v:g}")
     if hi is not None and (v > hi or (open_ and v == hi)):
         raise _fail(field, f"must be {'<' if open_ else '<='} {hi:g}, got {v:g}")
 
@@ -126,9 +139,9 @@ def _number(s: MapSettings, field: str, lo: float | None = None, hi: float | Non
 def _validate(s: MapSettings) -> None:
     if not (isinstance(s.size, (tuple, list)) and len(s.size) == 2
             and all(isinstance(v, (int, float)) and not isinstance(v, bool) and 0 < v <= MAX_MAGNITUDE
-                    for v in s.size)):
-        raise _fail("size", f"must be two numbers in (0, {MAX_MAGNITUDE:g}] (as a scenario file's "
-                            f"coordinates), got {s.size!r}")
+                    and _normal(v) for v in s.size)):
+        raise _fail("size", f"must be two numbers in [{F32_TINY:.3g}, {MAX_MAGNITUDE:g}] (as a "
+                            f"scenario file's coordinates), got {s.size!r}")
     _number(s, "z_max", 0, MAX_MAGNITUDE, open_=True)
     _range(s, "n_peaks", True, 0)
     _range(s, "peak_height", False, 0)

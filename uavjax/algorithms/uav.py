@@ -290,7 +290,7 @@ def _uav_options(problem, name: str, options: dict, local_rate: float = LOCAL_RA
         raise ValueError(f"algorithm {name!r} needs a UAV scenario, not a generic Problem")
     pm = {k: options.pop(k) for k in list(options) if k in uv.PMParams._fields}
     pm.setdefault("local_rate", local_rate)
-    return uv.PMParams(**pm)
+    return uv.check_params(uv.PMParams(**pm))
 
 
 def _table3_pps(generations: int, options: dict) -> constraints.ConstraintHandler:
@@ -334,6 +334,7 @@ def _ablation(name: str, knee_base: bool, description: str, reading: str = "chil
     (``reading``: how the DE vector meets the crossover child, see :func:`_de_variation`)."""
 
     def factory(problem, pop_size, generations, F=0.5, **options) -> Algorithm:
+        options["F"] = F  # checked with the mutation's options (it is one of their fields)
         pm = _uav_options(problem, name, options, TABLE3_LOCAL_RATE)
         variation = _de_variation(problem, F, pm.local_rate, knee_base, reading, pm.z_margin)
         return ga.make_ga(problem, pop_size, name=name, survival=ga.ANSGA3,

@@ -47,6 +47,7 @@ import numpy as np
 
 from uavjax.algorithms import polygon_variation
 from uavjax.engine import operators
+from uavjax.engine import options as opts
 from uavjax.engine.core import Population
 from uavjax.paths import to_decisions, to_path
 from uavjax.scenarios import Scenario
@@ -129,6 +130,32 @@ class PMParams(NamedTuple):
 
 
 DEFAULT_PARAMS = PMParams()  # Table 3 (F = 0.5, P_l = 0.5) and the readings above
+
+#: What each :class:`PMParams` field accepts, checked by :func:`check_params` (a traced field
+#: passes unchecked). ``local_rate`` sets a loop length, so it must be a plain number; above 1
+#: a child gets more draws than it has waypoints (each draw picks one at random), and the cap
+#: of 5 is the CLI's ``--local-rate`` range.
+PM_RULES = {
+    "F": opts.real(0.0),
+    "local_rate": opts.real(0.0, 5.0),
+    "sigma_terrain": opts.real(0.0),
+    "theta_scale": opts.real(0.0),
+    "zone_margin": opts.real(0.0),
+    "clip": opts.flag(),
+    "backup_complement": opts.flag(),
+    "terrain_member_backup": opts.flag(),
+    "altitude": opts.choice("segment", "point"),
+    "z_margin": opts.real(0.0),
+}
+
+
+def check_params(params: PMParams) -> PMParams:
+    """``params`` if every field passes :data:`PM_RULES`; else :class:`OptionError` naming it."""
+    opts.check(params._asdict(), PM_RULES)
+    if isinstance(params.local_rate, jax.core.Tracer):
+        raise opts.OptionError("option local_rate: must be a plain number (it sets the number "
+                               "of draws, a loop length), got a traced value")
+    return params
 
 
 def q_masks(aux: dict) -> tuple[jax.Array, jax.Array]:

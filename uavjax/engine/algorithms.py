@@ -10,33 +10,49 @@ from __future__ import annotations
 from collections.abc import Callable
 
 from uavjax.engine import constraints, ga
+from uavjax.engine import options as opts
 from uavjax.engine.cmoea_ms import make_cmoea_ms
 from uavjax.engine.core import Algorithm
 from uavjax.engine.moead import PLATEMO_PPS, make_pps
 
+#: The SBX and polynomial-mutation distribution indices the GA factories accept.
+_GA_RULES = {"eta_c": opts.real(0.0), "eta_m": opts.real(0.0)}
+
+
+def _ga(problem, options: dict, tournament_on: str = "cv") -> dict:
+    """``options`` with their ``eta_c``/``eta_m`` (checked) made into the SBX + PM variation,
+    unless a ``variation`` of the caller's own is given (then the indices are refused)."""
+    eta = {k: options.pop(k) for k in list(options) if k in _GA_RULES}
+    opts.check(eta, _GA_RULES)
+    if "variation" in options:
+        if eta:
+            raise opts.OptionError(f"option {next(iter(eta))}: applies to the built-in SBX + PM, "
+                                   "not to a variation of your own")
+        return options
+    return {**options, "variation": ga.ga_variation(problem, tournament_on, **eta)}
+
 
 def nsga2(problem, pop_size, generations, **options):
     """NSGA-II (Deb et al. 2002): constraint domination, crowding distance, SBX + PM"""
-    variation = ga.ga_variation(problem, "rank_crowding")
-    return ga.make_ga(problem, pop_size, name="nsga2", survival=ga.NSGA2, variation=variation,
-                      **options)
+    return ga.make_ga(problem, pop_size, name="nsga2", survival=ga.NSGA2,
+                      **_ga(problem, options, "rank_crowding"))
 
 
 def nsga3(problem, pop_size, generations, **options):
     """NSGA-III (Deb & Jain 2014): constraint domination, reference-point niching, SBX + PM"""
-    return ga.make_ga(problem, pop_size, name="nsga3", survival=ga.NSGA3, **options)
+    return ga.make_ga(problem, pop_size, name="nsga3", survival=ga.NSGA3, **_ga(problem, options))
 
 
 def ansga3(problem, pop_size, generations, **options):
     """A-NSGA-III (Jain & Deb 2014): NSGA-III with adaptive reference points"""
-    return ga.make_ga(problem, pop_size, name="ansga3", survival=ga.ANSGA3, **options)
+    return ga.make_ga(problem, pop_size, name="ansga3", survival=ga.ANSGA3, **_ga(problem, options))
 
 
 def ansga3_pps(problem, pop_size, generations, **options):
     """A-NSGA-III with push-pull search (unconstrained push), SBX + PM"""
     handler = constraints.pps(constraints.pps_params(generations, options))
     return ga.make_ga(problem, pop_size, name="ansga3-pps-generic", survival=ga.ANSGA3,
-                      constraints=handler, **options)
+                      constraints=handler, **_ga(problem, options))
 
 
 def pps(problem, pop_size, generations, **options):

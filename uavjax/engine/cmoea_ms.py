@@ -51,6 +51,7 @@ import jax
 import jax.numpy as jnp
 
 from uavjax.engine import operators
+from uavjax.engine import options as opts
 from uavjax.engine.core import Algorithm, Population, Problem, VariationContext, concat, take
 from uavjax.engine.order import kth_smallest
 
@@ -259,6 +260,10 @@ def _ga_offspring(problem: Problem, n: int, eta_c: float, eta_m: float):
     return ga
 
 
+#: What :func:`make_cmoea_ms`'s numeric options accept.
+_RULES = {"lam": opts.real(0.0, 1.0), "eta_c": opts.real(0.0), "eta_m": opts.real(0.0)}
+
+
 def make_cmoea_ms(
     problem: Problem,
     pop_size: int,
@@ -285,6 +290,7 @@ def make_cmoea_ms(
       sampler: ``sampler(key, N) -> (N, D)`` initial decisions; default uniform in the box.
       name: name recorded in results.
     """
+    opts.check(dict(lam=lam, eta_c=eta_c, eta_m=eta_m), _RULES)
     n = int(pop_size)
     if n < 4:
         raise ValueError(f"make_cmoea_ms needs pop_size >= 4, got {pop_size}")

@@ -54,6 +54,7 @@ from typing import Any, NamedTuple
 import jax
 import jax.numpy as jnp
 
+from uavjax.engine import options as opts
 from uavjax.engine.core import Population
 
 
@@ -83,6 +84,20 @@ class PPSParams(NamedTuple):
     small: float = 1e-6
     feasible_tol: float = 1e-6
     pull_after_tc: bool = True
+
+
+#: What each :class:`PPSParams` field accepts (checked by :func:`pps_params`).
+PPS_RULES = {
+    "tc_ratio": opts.real(0.0, 1.0, lo_open=True),  # T_c > 0: Formula 15 divides by it
+    "alpha": opts.real(0.0),  # above 1: never the ramp, always the (1 - tau) branch
+    "delta": opts.real(0.0),
+    "tau": opts.real(0.0, 1.0),
+    "cp": opts.real(0.0),
+    "l": opts.integer(1),
+    "small": opts.real(0.0, lo_open=True),
+    "feasible_tol": opts.real(0.0),
+    "pull_after_tc": opts.flag(),
+}
 
 
 class PPSState(NamedTuple):
@@ -298,4 +313,7 @@ def pps_params(generations: int, options: dict, **defaults) -> PPSParams:
     ``options`` (``tc_ratio``, ``delta``...), which are removed from ``options``."""
     keys = set(PPSParams._fields) - {"generations"}
     chosen = {**defaults, **{k: options.pop(k) for k in list(options) if k in keys}}
+    opts.check(chosen, PPS_RULES)
+    if isinstance(chosen.get("l"), float):
+        chosen["l"] = int(chosen["l"])  # a buffer length: a shape, so a Python int
     return PPSParams(generations=int(generations), **chosen)

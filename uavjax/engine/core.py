@@ -57,6 +57,8 @@ def violation(g: jax.Array) -> jax.Array:
 
 def _bound(label: str, value: Any) -> np.ndarray:
     """A bound as float32, or a ValueError naming it."""
+    if value is None:  # NumPy would make it a 0-d NaN, reported as a shape
+        raise ValueError(f"Problem {label}: must be an array of numbers, got None")
     try:
         return np.asarray(value, dtype=np.float32)
     except (TypeError, ValueError):

@@ -65,6 +65,7 @@ import jax.numpy as jnp
 import numpy as np
 
 from uavjax.engine import operators, sorting
+from uavjax.engine import options as opts
 from uavjax.engine.constraints import ConstraintHandler, pps, pps_params
 from uavjax.engine.core import Algorithm, Population, Problem, VariationContext, concat, take
 from uavjax.engine.refpoints import das_dennis
@@ -274,6 +275,15 @@ def _de_offspring(problem: Problem, F: float, CR: float, eta_m: float, pm_prob):
     return de
 
 
+#: What :func:`make_pps`'s numeric and boolean options accept.
+_RULES = {
+    "T": opts.integer(2, optional=True), "nr": opts.integer(1),
+    "neighbour_prob": opts.real(0.0, 1.0), "F": opts.real(0.0), "CR": opts.real(0.0, 1.0),
+    "eta_m": opts.real(0.0), "pm_prob": opts.real(0.0, 1.0, optional=True),
+    "batched": opts.flag(), "dedupe_archive": opts.flag(),
+}
+
+
 def make_pps(
     problem: Problem,
     pop_size: int,
@@ -316,6 +326,8 @@ def make_pps(
       sampler: ``sampler(key, N) -> (N, D)`` initial decisions; default uniform in the box.
       name: name recorded in results.
     """
+    opts.check(dict(T=T, nr=nr, neighbour_prob=neighbour_prob, F=F, CR=CR, eta_m=eta_m,
+                    pm_prob=pm_prob, batched=batched, dedupe_archive=dedupe_archive), _RULES)
     W, _ = das_dennis(int(pop_size), problem.n_obj)
     n = int(W.shape[0])
     if n < 3:

@@ -19,6 +19,7 @@ from collections.abc import Callable
 from uavjax.algorithms.uav import ALGORITHMS as _UAV
 from uavjax.engine.algorithms import ALGORITHMS as _GENERIC
 from uavjax.engine.core import Algorithm, Problem
+from uavjax.engine.options import OptionError
 
 ALGORITHMS: dict[str, Callable[..., Algorithm]] = {**_GENERIC, **_UAV}
 
@@ -42,6 +43,8 @@ def build(name: str, problem: Problem, pop_size: int, generations: int, **option
             raise ValueError(f"algorithm {name!r}: option {k} must be finite, got {v}")
     try:
         return ALGORITHMS[name](problem, pop_size, generations, **options)
+    except OptionError as e:  # the option's own rule; the algorithm is named here
+        raise ValueError(f"algorithm {name!r}: {e}") from None
     except TypeError as e:  # the factories forward **options to their builders
         if "unexpected keyword argument" not in str(e):
             raise
