@@ -86,8 +86,10 @@ def _tight(sc, xy, ev=_ev, iters=40):
 def test_grid_spike_between_check_points_is_rejected():
     # Level ground 0 with one node raised to 0.8 at (50.3, 0.05), nodes every 0.1: a
     # sampled check every 0.1 starting at x = 0 lands on the neighbouring nodes only.
-    x = np.round(np.arange(-10, 110.01, 0.1), 6)
-    y = np.array([-1.0, -0.05, 0.05, 1.0])
+    # float32 node values: the hand-computed margin is that of these nodes, not raised for
+    # a rounding of theirs (tests/test_float32_frame.py)
+    x = np.round(np.arange(-10, 110.01, 0.1), 6).astype(np.float32)
+    y = np.array([-1.0, -0.05, 0.05, 1.0], np.float32)
     z = np.zeros((y.size, x.size))
     i = int(np.argmin(np.abs(x - 50.3)))
     z[2, i] = 0.8

@@ -108,7 +108,7 @@ def test_terrain_between_samples():
     # A 0.3-wide, 2-high ridge at x in [59.85, 60.15] on level ground 0 (a grid with nodes
     # there). The second leg, (10,0,1)-(110,0,1), is sampled at x = 30, 50, 70, 90, 110 and
     # misses it; certify, exact on grids, sees it.
-    xs = np.array([-1000, 59.7, 59.85, 60.15, 60.3, 1000.0])
+    xs = np.array([-1000, 59.7, 59.85, 60.15, 60.3, 1000.0], np.float32)  # as the model holds them
     z = np.zeros((2, xs.size))
     z[:, 2:4] = 2.0
     g = terrain.grid(xs, [-1000.0, 1000.0], z)

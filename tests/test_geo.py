@@ -148,7 +148,9 @@ def test_geotiff_nodata_error_or_fill(tmp_path):
     assert "\n" not in str(e.value)
     sc = scenarios.load(write_doc(tmp_path, base_doc(terrain={"type": "geotiff", "file": "dem.tif", "resolution": res, "nodata": 300.0})))
     zz = np.asarray(sc.terrain.z) * 1000
-    assert zz.min() == pytest.approx(300.0, abs=1e-3) and np.sum(np.abs(zz - 300.0) < 1e-3) == 1
+    # within 2 mm: every height is raised by the slope (1.5 here) times the float32 move of
+    # the node coordinates (up to 0.5 mm at 10 km), tests/test_float32_frame.py
+    assert zz.min() == pytest.approx(300.0, abs=2e-3) and np.sum(np.abs(zz - 300.0) < 2e-3) == 1
 
 
 # --------------------------------------------------------------------------- lat/lon files

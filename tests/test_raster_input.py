@@ -129,7 +129,11 @@ def test_matplotlib_dem_is_relative_to_origin_alt_xyz_is_local(tmp_path):
         z[name] = np.asarray(scenarios.load(tmp_path / f"{name}.toml").terrain.z, np.float64)
     np.testing.assert_array_equal(z["xyz1"], z["xyz0"])
     np.testing.assert_allclose(z["mpl1"], z["mpl0"] - 0.1, atol=1e-6)
-    np.testing.assert_allclose(z["mpl0"], z["xyz0"], atol=1e-6)
+    # matplotlib's nodes are computed in float64 and move when rounded to float32, so its
+    # heights are raised by the slope times that move (2 mm here); the example's .npz holds
+    # float32 nodes and is not raised (tests/test_float32_frame.py)
+    lift = z["mpl0"] - z["xyz0"]
+    assert lift.min() >= 0 and lift.max() < 3e-6, (lift.min(), lift.max())
 
 
 # --------------------------------------------------------------------------- upper envelope

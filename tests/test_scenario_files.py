@@ -289,11 +289,19 @@ def test_jacksboro_grid_is_matplotlibs_dem(jacksboro, dem, tmp_path):
     elev = dem["elevation"].astype(float)
     # Row 0 of the DEM is the northern edge; the grid's last row. Node (i, j) in km.
     np.testing.assert_allclose(np.asarray(jacksboro.terrain.z), elev[::-1] / 1000, rtol=1e-6)
-    # The same file read straight from matplotlib gives the bit-identical terrain.
+    # The same file read straight from matplotlib gives the same nodes and the same heights
+    # raised by at most 2 mm: its node coordinates are computed in float64 and float32 moves
+    # them, which the heights make up for (the example's .npz holds float32 nodes).
     text = JACKSBORO.read_text().replace('file = "jacksboro_dem.npz"', 'file = "matplotlib:jacksboro_fault_dem.npz"')
     text = text.replace('format = "xyz"', 'format = "matplotlib"')
     direct = scenarios.load(_write(tmp_path, text, "jb.toml"))
-    assert scenarios.equal(direct.replace(name=jacksboro.name), jacksboro)
+    a, b = direct.terrain, jacksboro.terrain
+    np.testing.assert_array_equal(np.asarray(a.x), np.asarray(b.x))
+    np.testing.assert_array_equal(np.asarray(a.y), np.asarray(b.y))
+    lift = np.asarray(a.z, np.float64) - np.asarray(b.z, np.float64)
+    assert lift.min() >= 0 and lift.max() < 3e-6, (lift.min(), lift.max())
+    flat = direct.replace(name=jacksboro.name, terrain=b)
+    assert scenarios.equal(flat, jacksboro)
 
 
 def test_jacksboro_is_feasible_and_certified(jacksboro):

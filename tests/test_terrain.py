@@ -65,8 +65,10 @@ def test_analytic_gradient_finite_and_correct():
 def uneven():
     # Non-uniform spacing on both axes, random heights.
     rng = np.random.default_rng(1)
-    x = np.cumsum(rng.uniform(0.2, 3.0, 11))
-    y = np.cumsum(rng.uniform(0.2, 3.0, 8)) - 5
+    # float32 values, so that the model's nodes are these (a node float32 moves would raise
+    # the heights by the slope times the move: tests/test_float32_frame.py)
+    x = np.cumsum(rng.uniform(0.2, 3.0, 11)).astype(np.float32).astype(np.float64)
+    y = (np.cumsum(rng.uniform(0.2, 3.0, 8)) - 5).astype(np.float32).astype(np.float64)
     z = rng.uniform(-1, 2, (8, 11))
     return terrain.grid(x, y, z), x, y, z
 

@@ -235,6 +235,9 @@ def _draw(rng: np.random.Generator, s: MapSettings, name: str) -> Scenario | Non
     zones = _zones(rng, s, a, b)
     if zones is None:
         return None
+    # The map's zones are what its file holds: float32 values, so the model's circles are
+    # exactly them (a float64 draw would be grown to cover its own rounding).
+    zones = [tuple(float(np.float32(v)) for v in zone) for zone in zones]
     k = int(rng.integers(s.n_peaks[0], s.n_peaks[1] + 1))
     size = np.asarray(s.size, np.float64)
     peaks = {

@@ -136,6 +136,26 @@ def _f32(a: Any, shape: tuple | None = None) -> jax.Array:
     return jnp.asarray(arr)
 
 
+def round_up_f32(v: Any) -> np.ndarray:
+    """The least float32 values ``>= v`` (float64 input, elementwise)."""
+    v = np.asarray(v, np.float64)
+    r = v.astype(np.float32)
+    return np.where(r.astype(np.float64) < v, np.nextafter(r, np.float32(np.inf)), r)
+
+
+def covering_circles(zones: Any) -> tuple[np.ndarray, np.ndarray]:
+    """Circles ``[(x, y, r), ...]`` as float32 ``(Z, 2)`` centres and ``(Z,)`` radii, each
+    model circle holding the circle as given: the centre is rounded to float32 and the radius
+    grown by the distance it moved, then rounded up. At coordinates of a few hundred units the
+    centre moves by micro-units, but a projected frame in metres (eastings of 4e6) loses up to
+    0.25 m, and a model zone that small of the given one would certify a path through its
+    edge. Exact float32 input (every built-in map) is kept bit for bit."""
+    z = np.asarray(zones, dtype=np.float64).reshape(-1, 3)
+    xy = z[:, :2].astype(np.float32)
+    moved = np.hypot(*(z[:, :2] - xy.astype(np.float64)).T) if len(z) else np.zeros(0)
+    return xy.reshape(-1, 2), round_up_f32(z[:, 2] + moved).reshape(-1)
+
+
 def make(
     *,
     name: str,
@@ -164,11 +184,11 @@ def make(
     Every array is cast to float32 the same way, so a built-in and a file describing it give
     bit-equal scenarios."""
     check_model(constraint_model)
-    z = np.asarray(zones, dtype=np.float64).reshape(-1, 3)
+    zones_xy, zones_r = covering_circles(zones)
     return Scenario(
         terrain=terrain,
-        zones_xy=_f32(z[:, :2], (-1, 2)),
-        zones_r=_f32(z[:, 2], (-1,)),
+        zones_xy=jnp.asarray(zones_xy),
+        zones_r=jnp.asarray(zones_r),
         start=_f32(start, (3,)),
         end=_f32(end, (3,)),
         lower=_f32(lower, (3,)),

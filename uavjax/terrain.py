@@ -86,10 +86,23 @@ def flush_subnormal(a: np.ndarray) -> np.ndarray:
 
 
 def grid(x, y, z) -> GridTerrain:
-    """A :class:`GridTerrain` from node coordinates and heights (cast to float32, checked)."""
-    x = np.asarray(x, dtype=np.float32).reshape(-1)
-    y = np.asarray(y, dtype=np.float32).reshape(-1)
-    z = np.asarray(z, dtype=np.float32)
+    """A :class:`GridTerrain` from node coordinates and heights (cast to float32, checked).
+
+    Node coordinates that float32 cannot hold exactly move the surface sideways by up to the
+    rounding, which on a slope lowers it; the heights are then raised by :func:`node_shift_lift`
+    (and rounded up) so that the model's surface is nowhere below the one given. Exact float32
+    coordinates (every example map) keep their heights as given, rounded to nearest.
+    """
+    x64 = np.asarray(x, dtype=np.float64).reshape(-1)
+    y64 = np.asarray(y, dtype=np.float64).reshape(-1)
+    x = x64.astype(np.float32)
+    y = y64.astype(np.float32)
+    z_given = np.asarray(z)
+    z = z_given.astype(np.float32)
+    if x.size >= 2 and y.size >= 2 and z.shape == (y.size, x.size) and np.isrealobj(z_given):
+        lift = node_shift_lift(x64, y64, z_given, x, y)
+        if lift > 0:
+            z = _round_up(z_given.astype(np.float64) + lift)
     if x.size < 2 or y.size < 2:
         raise ValueError(f"GridTerrain needs at least 2 nodes per axis, got nx={x.size}, ny={y.size}")
     if z.shape != (y.size, x.size):
@@ -101,6 +114,32 @@ def grid(x, y, z) -> GridTerrain:
         raise ValueError("GridTerrain x, y and z must be finite")
     kind = UniformGridTerrain if _evenly_spaced(x) and _evenly_spaced(y) else GridTerrain
     return kind(jnp.asarray(x), jnp.asarray(y), jnp.asarray(z))
+
+
+def node_shift_lift(x64, y64, z, x32, y32) -> float:
+    """How far the bilinear surface on nodes ``(x32, y32)`` can lie below the one on
+    ``(x64, y64)``, the same heights ``z``: ``Gx dx + Gy dy``, with ``dx``, ``dy`` the largest
+    moves of a node coordinate and ``Gx``, ``Gy`` the steepest slope along a grid line.
+
+    Within a cell the rounded grid maps each point to a point of the given grid at most
+    ``(dx, dy)`` away (the move of a cell's ends, interpolated), and a bilinear surface changes
+    by at most the steepest edge slope per unit along each axis, so adding this to every
+    height keeps the rounded surface above the given one. 0 when no node moved."""
+    dx = float(np.max(np.abs(np.asarray(x64, np.float64) - np.asarray(x32, np.float64))))
+    dy = float(np.max(np.abs(np.asarray(y64, np.float64) - np.asarray(y32, np.float64))))
+    if dx == 0.0 and dy == 0.0:
+        return 0.0
+    z = np.asarray(z, np.float64)
+    with np.errstate(all="ignore"):  # a bad grid is refused by the caller's checks
+        gx = np.nanmax(np.abs(np.diff(z, axis=1)) / np.diff(np.asarray(x64, np.float64))[None, :])
+        gy = np.nanmax(np.abs(np.diff(z, axis=0)) / np.diff(np.asarray(y64, np.float64))[:, None])
+    lift = gx * dx + gy * dy
+    return float(lift) if np.isfinite(lift) else 0.0
+
+
+def _round_up(v) -> np.ndarray:
+    r = np.asarray(v, np.float64).astype(np.float32)
+    return np.where(r.astype(np.float64) < v, np.nextafter(r, np.float32(np.inf)), r)
 
 
 # Nodes count as evenly spaced when each lies within this fraction of a cell of its place on

@@ -1,0 +1,88 @@
+"""A map given in float64 is modelled in float32; the model must not be less safe than the map.
+
+At coordinates of a projected frame in metres (eastings of 4e6) float32 steps are 0.25 m, so a
+zone centre or a grid node moves by up to 0.125 m when rounded. Each model circle is grown by
+its centre's move, and a grid's heights are raised by its steepest slope times its nodes'
+largest move, so that a path the model calls clear also clears the map as given. The checks
+here use float64 NumPy on the given values, independent of the model's kernels.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from reference_model import grid_height
+
+from uavjax import problem, scenarios, terrain
+from uavjax.terrain_bounds import height64, to64
+
+E0 = 4_000_000.13  # an easting in metres: float32 rounds it to 4000000.0 (0.13 m away)
+
+
+def _bilinear64(gx, gy, gz, px, py):
+    """The surface of the given float64 nodes at points ``(px, py)``, by the loop reference."""
+    return np.array([grid_height(a, b, gx, gy, gz) for a, b in zip(px, py, strict=True)])
+
+
+def test_rounded_grid_stays_above_the_given_surface():
+    gx = E0 + 30.0 * np.arange(12)
+    gy = 1_000.37 + 30.0 * np.arange(5)
+    gz = np.zeros((5, 12))
+    gz[:, 6:] = 300.0  # a 300 m cliff inside one 30 m cell: 10 m per m
+    t = terrain.grid(gx, gy, gz)
+    moved = np.max(np.abs(np.asarray(t.x, np.float64) - gx))
+    assert 0.1 < moved < 0.15  # the case has teeth: the nodes did move
+    rng = np.random.default_rng(0)
+    px = rng.uniform(gx[0] - 5, gx[-1] + 5, 4000)
+    px[:2000] = rng.uniform(gx[5], gx[6], 2000)  # most points on the cliff
+    py = rng.uniform(gy[0], gy[-1], 4000)
+    model = height64(px, py, to64(t))  # the model's own nodes and heights, in float64
+    given = _bilinear64(gx, gy, gz, px, py)
+    assert np.all(model >= given), float(np.min(model - given))
+    # without the lift the rounded surface sits up to slope x move = 1.3 m below the given one
+    plain = terrain.GridTerrain(t.x, t.y, np.asarray(gz, np.float32))
+    assert np.min(height64(px, py, to64(plain)) - given) < -1.0
+    # the lift is the bound, not more: 10 m/m x 0.13 m (+ the y rounding, where z is flat)
+    assert float(np.max(np.asarray(t.z) - gz)) < 10.0 * moved + 1e-3
+
+
+def test_exact_grid_keeps_its_heights():
+    gx, gy = np.arange(5.0), np.arange(4.0) * 0.5  # float32 holds these exactly
+    gz = np.random.default_rng(1).uniform(0, 3, (4, 5))
+    np.testing.assert_array_equal(np.asarray(terrain.grid(gx, gy, gz).z), gz.astype(np.float32))
+
+
+def _utm(zones):
+    return scenarios.make(
+        name="utm", units="m", terrain=terrain.analytic([0.0], [0.0], [0.0], [1.0], [1.0]),
+        zones=zones, start=(4_000_100.0, 1_500.0, 300.0), end=(4_002_900.0, 1_500.0, 300.0),
+        lower=(4_000_000.0, 0.0, 0.0), upper=(4_003_000.0, 3_000.0, 1_000.0), h_min=50.0,
+        theta_max_deg=120.0, alpha_max_deg=45.0, l_min=10.0, l_max=3_000.0, n_waypoints=5,
+        constraint_model="safe")
+
+
+def test_rounded_circle_holds_the_given_circle():
+    zones = [(4_001_500.12, 1_500.0, 300.0), (E0 + 777.3, 2_000.06, 120.01), (150.3, 20.7, 30.1)]
+    xy, r = scenarios.covering_circles(zones)
+    assert xy.dtype == r.dtype == np.float32
+    a = np.linspace(0, 2 * np.pi, 3600, endpoint=False)
+    for (cx, cy, cr), c, rr in zip(zones, xy.astype(np.float64), r.astype(np.float64), strict=True):
+        ring = np.stack([cx + cr * np.cos(a), cy + cr * np.sin(a)], axis=1)
+        assert np.max(np.hypot(*(ring - c).T)) <= rr  # every point of the given circle inside
+    # exact input is kept: the built-in maps do not change
+    sc3 = scenarios.get("scenario3")
+    z3 = np.concatenate([np.asarray(sc3.zones_xy), np.asarray(sc3.zones_r)[:, None]], axis=1)
+    xy3, r3 = scenarios.covering_circles(z3.astype(np.float64))
+    np.testing.assert_array_equal(xy3, np.asarray(sc3.zones_xy))
+    np.testing.assert_array_equal(r3, np.asarray(sc3.zones_r))
+
+
+def test_a_path_through_the_given_zone_is_not_certified():
+    """A path 299.88 m from a zone of radius 300 at easting 4001500.12: float32 moved the
+    centre to 4001500.0, where the path was 300.0 m away and certified."""
+    sc = _utm([(4_001_500.12, 1_500.0, 300.0)])
+    path = np.array([[4000100, 1500, 300], [4001000, 2000, 300], [4001800, 2000, 300],
+                     [4001800, 1200, 300], [4002900, 1500, 300]], float)
+    # independent: the closest approach of segment 2 (x = 4001800) to the given centre
+    assert 300.0 - (4_001_800.0 - 4_001_500.12) > 0.1
+    cert = problem.certify(path, sc)
+    assert not bool(cert.certified) and float(cert.nofly_margin) < 0
