@@ -273,8 +273,10 @@ def test_no_feasible_member_is_reported_and_nothing_is_shown(tmp_path):
 
 def test_rerun_into_a_folder_leaves_no_file_of_the_earlier_run(easy_run, tmp_path):
     out = tmp_path / "again"
-    assert main(easy_run["file"], *TINY, "--no-plot", "--export", "plan", "--out", out)[0] == 0
+    # a format in any case, given twice, is one file, listed once (as the API reads it)
+    assert main(easy_run["file"], *TINY, "--no-plot", "--export", "Plan,,plan", "--out", out)[0] == 0
     assert (out / "easy-ansga3-pps.plan").exists()
+    assert json.loads((out / "summary.json").read_text())["exported"] == [str(out / "easy-ansga3-pps.plan")]
     rc, _, err = main(easy_run["file"], *TINY, "--no-plot", "--export", "geojson", "--seed", "4", "--out", out)
     assert rc == 0, err
     names = set(os.listdir(out))
@@ -364,3 +366,26 @@ def test_convergence_plot_marks_the_first_feasible_generations():
         assert ticks and list(ticks[0].get_xdata()) == [6.0, 10.0]
     fig2 = plot.plot_convergence(hist, first_feasible=[None, None, None])
     assert "no run held a feasible member" in [t.get_text() for t in fig2.axes[0].texts]
+
+
+def test_not_certified_median_run_names_the_runs_that_are(monkeypatch, capsys):
+    """With 2 runs, the lower median is the worse run; when it has no certified path but the
+    other has, the line says so (a tester read "no certified path" as "the map is unsolvable")."""
+    import argparse
+
+    import uavjax.analysis
+    from uavjax import run as cli
+
+    monkeypatch.setattr(uavjax.analysis, "choose_path", lambda *a: (None, {"member": None}))
+    args = argparse.Namespace(pick="knee", force=False)
+    info = {"median_run": 0, "front_certified": np.array([False, True]),
+            "feasible": np.array([False, True])}
+    assert cli._choose(args, None, info, None)[0] is None
+    out = capsys.readouterr().out.splitlines()
+    assert out[0].startswith("  NOT CERTIFIED: the median-HV run (run 0) ended with no feasible")
+    assert out[1].startswith("  (runs 1 of 2 hold a certified path; the median-HV run is the one "
+                             "handed out, the lower of the middle two"), out
+    info = {**info, "front_certified": np.array([False, False, False]),
+            "feasible": np.array([False, False, False])}
+    cli._choose(args, None, info, None)
+    assert len(capsys.readouterr().out.splitlines()) == 1  # none certified: no second line

@@ -312,3 +312,32 @@ def test_plan_polygon_fence_across_the_antimeridian_is_cut_there(tmp_path):
     area = sum(Polygon(np.c_[_continuous(q[:, 1]), q[:, 0]]).area for q in parts)
     whole = Polygon(np.c_[_continuous(np.asarray(ring)[:, 0]), np.asarray(ring)[:, 1]]).area
     assert area == pytest.approx(whole, rel=1e-3)
+
+
+def test_a_map_reaching_a_pole_is_refused_and_a_ring_round_one_is_not_exported(tmp_path):
+    """Origin 89 N, box to y = 124 km: past the pole (at y ~ 111.7 km). Such a box was loaded,
+    ran, and then shapely raised a TopologyException exporting a zone round the pole."""
+    text = tmp_path / "pole.toml"
+    doc = {"name": "pole", "units": "km", "zones": [{"x": 0.0, "y": 111.7, "r": 1.0}],
+           "origin": {"lat": 89.0, "lon": 0.0, "alt": 0.0},
+           "path": {"start": [-3.0, 102.0, 0.5], "end": [3.0, 121.0, 0.5], "n_waypoints": 6},
+           "bounds": {"lower": [-6.0, 100.0, 0.0], "upper": [6.0, 124.0, 2.0]},
+           "limits": {"h_min": 0.1, "theta_max_deg": 60.0, "alpha_max_deg": 30.0, "l_min": 0.5,
+                      "l_max": 8.0},
+           "terrain": {"type": "peaks", "peaks": [{"h": 0.2, "o1": 5.0, "o2": -5.0, "L1": 10.0, "L2": 10.0}]}}
+    text.write_text(dumps(doc))
+    with pytest.raises(scenarios.ScenarioError) as e:
+        scenarios.load(text)
+    assert str(e.value).endswith("bounds.upper[1]: y = 124 km from the origin's latitude 89 reaches 90.12, "
+                                 "past the north pole; the map must not reach a pole")
+    # the same box short of the pole loads (origin 89 with y to 100 km reaches 89.90)
+    doc["bounds"]["upper"][1], doc["bounds"]["lower"][1] = 100.0, -30.0
+    doc["path"] = {"start": [-3.0, -28.0, 0.5], "end": [3.0, -2.0, 0.5], "n_waypoints": 6}
+    doc["zones"] = [{"x": 0.0, "y": -15.0, "r": 1.0}]
+    text.write_text(dumps(doc))
+    sc = scenarios.load(text)
+    # Built in code, the same zone round the pole is refused by the exporter in one line.
+    polar = sc.replace(zones_xy=np.array([[0.0, 111.7]], np.float32), zones_r=np.array([1.0], np.float32))
+    path = np.linspace(np.asarray(sc.start, float), np.asarray(sc.end, float), 6)
+    with pytest.raises(ValueError, match="^a no-fly zone encloses the north pole, which a latitude/longitude"):
+        E.export(path, polar, tmp_path / "out", formats=("geojson",), force=True)

@@ -218,6 +218,9 @@ def _split_ring(rlon, rlat) -> list[np.ndarray]:
     rings of ``[lon, lat]``, longitudes in -180..180 (the ring itself when it does not cross)."""
     u = np.unwrap(np.asarray(rlon, np.float64), period=360.0)
     lat = np.asarray(rlat, np.float64)
+    if abs(u[-1] - u[0]) > 180.0:  # closed in lon/lat, yet it went once round: a pole inside
+        raise ValueError(f"a no-fly zone encloses the {'north' if lat.mean() > 0 else 'south'} pole, "
+                         "which a latitude/longitude polygon cannot describe")
     w = _sheet(u)
     if (w == w[0]).all():
         return [np.c_[u - 360.0 * w[0], lat]]
@@ -535,7 +538,8 @@ def export(
     """
     from uavjax.problem import certify  # the user's side sits above the model
 
-    formats = [f.strip().lower() for f in ([formats] if isinstance(formats, str) else formats)]
+    formats = list(dict.fromkeys(  # any case, each once, in the order given
+        f.strip().lower() for f in ([formats] if isinstance(formats, str) else formats)))
     bad = [f for f in formats if f not in FORMATS]
     if bad or not formats:
         raise ValueError(f"unknown export format(s) {bad}; choose from {', '.join(FORMATS)}")

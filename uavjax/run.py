@@ -181,7 +181,8 @@ def _check_flags(args: argparse.Namespace) -> list[str]:
             raise UsageError(f"--pick: must lie in 0..{args.pop_size - 1} (a front has at most --pop-size members), got {k}")
     from uavjax.export import FORMATS
 
-    formats = [s.strip() for s in (args.export or "").split(",") if s.strip()]
+    # any case, each once, in the order given (as uavjax.export.export reads them)
+    formats = list(dict.fromkeys(s.strip().lower() for s in (args.export or "").split(",") if s.strip()))
     bad = [s for s in formats if s not in FORMATS]
     if bad or (args.export is not None and not formats):
         raise UsageError(f"--export: unknown format {_cut(repr(bad[0] if bad else args.export))}; valid: {', '.join(FORMATS)}")
@@ -446,6 +447,13 @@ def _choose(args, result, info, problem):
                else "has a feasible front, but no member of it passes certify")
         tail = ("; --force uses its uncertified knee" if info["feasible"][m] and not args.force else "")
         print(f"  NOT CERTIFIED: the median-HV run (run {m}) {why}; no certified path to show or export{tail}")
+        others = [int(i) for i in np.flatnonzero(info["front_certified"]) if i != m]
+        if others:  # say so: the map is not unsolvable, the median run just did not get there
+            n_runs = len(info["front_certified"])
+            print(f"  (runs {', '.join(map(str, others[:8]))}{' ...' if len(others) > 8 else ''} of "
+                  f"{n_runs} hold a certified path; the median-HV run is the one handed out"
+                  f"{', the lower of the middle two' if n_runs % 2 == 0 else ''}: more generations "
+                  "or runs make it likelier to be one of them)")
         if chosen is not None:
             print(f"  --force: showing run {m}'s uncertified {'knee' if pick == 'knee' else f'member {pick}'} "
                   f"({_reasons(info['certificate_all'], (m, note['member']))})")

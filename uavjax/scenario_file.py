@@ -483,6 +483,27 @@ def _check_endpoints(f: _File, s: dict, zones: list, ter: Any) -> None:
         raise f.fail("path.end", f"z = {s['end'][2]:g} is less than h_min = {s['h_min']:g} above the ground ({g_end:.6g} there)")
 
 
+# Metres per degree of latitude are at least this (at the equator), so a box's north-south
+# extent over it bounds how far in latitude the map reaches from its origin.
+_M_PER_DEG_LAT_MIN = 110_574.0
+
+
+def _check_latitude_reach(f: _File, s: dict) -> None:
+    """A map placed on the Earth must not reach a pole: a zone round it has no
+    latitude/longitude polygon, and east and north are undefined there. The reach is
+    bounded above (the shortest degree of latitude), so a box refused may fall just short."""
+    if s["origin"] is None:
+        return
+    scale = 1000.0 if s["units"] == "km" else 1.0
+    lat0 = s["origin"][0]
+    for key, y in (("bounds.upper", s["upper"][1]), ("bounds.lower", s["lower"][1])):
+        reach = lat0 + y * scale / _M_PER_DEG_LAT_MIN
+        if abs(reach) >= 90.0:
+            raise f.fail(f"{key}[1]", f"y = {y:g} {s['units']} from the origin's latitude {lat0:g} reaches "
+                                      f"{reach:.2f}, past the {'north' if reach > 0 else 'south'} pole; "
+                                      "the map must not reach a pole")
+
+
 def load(path: Any) -> Scenario:
     """Read a scenario file (TOML); the format is in ``docs/scenario-files.md``.
 
@@ -507,6 +528,7 @@ def load(path: Any) -> Scenario:
     s["start"], s["end"], s["lower"], s["upper"], zones = geo.convert(
         s["start"], s["end"], s["lower"], s["upper"], zones)
     s["origin"] = geo.origin
+    _check_latitude_reach(f, s)
     ter = _read_terrain(f, doc, p, s["units"], geo, s["lower"], s["upper"])
     zones = zones + geo.zone_circles()
     _check_endpoints(f, s, zones, ter)
