@@ -341,3 +341,28 @@ def test_real_example_keeps_the_dem_georeference():
     # The zones: three polygons (one concave) and one circle, the start and end outside.
     assert sc.poly_xy.shape[0] == 3 and sc.zones_r.shape == (1,)
     assert float(sc.zones_r[0]) == pytest.approx(1.5)
+
+
+def test_geotiff_band_scale_and_offset_are_applied(tmp_path):
+    """An int16 DEM with GDAL's scale_factor 0.5 and add_offset 1000 holds 1000..1300 m, as
+    GDAL and QGIS read it; it was read as the raw 0..599, 300 m and more too low."""
+    fr = frame(ORIGIN, "km")
+    res = 0.1
+    xs = np.arange(-1.0, 10.0 + 1e-9, res)
+    raw = (np.add.outer(np.arange(xs.size), np.arange(xs.size)) % 600).astype(np.int16)
+    t = from_origin((xs[0] - res / 2) * 1000, (xs[-1] + res / 2) * 1000, res * 1000, res * 1000)
+    with rasterio.open(tmp_path / "dem.tif", "w", driver="GTiff", height=xs.size, width=xs.size,
+                       count=1, dtype="int16", crs=fr.crs, transform=t) as dst:
+        dst.write(raw, 1)
+        dst.scales, dst.offsets = (0.5,), (1000.0,)
+    with rasterio.open(tmp_path / "dem.tif") as src:  # the file says what GDAL will apply
+        assert src.scales == (0.5,) and src.offsets == (1000.0,)
+    doc = base_doc(terrain={"type": "geotiff", "file": "dem.tif", "resolution": res})
+    doc["bounds"]["upper"][2] = 3.0
+    doc["path"]["start"][2], doc["path"]["end"][2] = 1.6, 1.6
+    sc = scenarios.load(write_doc(tmp_path, doc))
+    zm = np.asarray(sc.terrain.z, np.float64) * 1000
+    assert 1000.0 - 1e-3 <= zm.min() and zm.max() <= 1299.5 + 1.0  # metres, as GDAL reads them
+    # the raw values rise by 1 per pixel along each axis: about 200 across the ~99 x 99 nodes
+    # here, so 100 m scaled (200 m if the scale were dropped, offset kept)
+    assert 90.0 < zm.max() - zm.min() < 110.0, (zm.min(), zm.max())

@@ -110,6 +110,16 @@ def _round_up_f32(z: np.ndarray) -> np.ndarray:
     return np.where(low, np.nextafter(z32, np.float32(np.inf)), z32)
 
 
+def _band_scaling(src: Any, path: Any, fail) -> tuple[float, float]:
+    """Band 1's ``scale_factor`` and ``add_offset``: a height is ``raw * scale + offset``."""
+    scale = float(src.scales[0]) if src.scales else 1.0
+    offset = float(src.offsets[0]) if src.offsets else 0.0
+    if not (math.isfinite(scale) and math.isfinite(offset) and scale != 0.0):
+        raise fail("terrain.file", f"GeoTIFF {str(path)!r} band 1 has scale {scale:g} and offset "
+                   f"{offset:g}; a height is raw * scale + offset, so both must be finite, scale not 0")
+    return scale, offset
+
+
 def _vertical_unit(src: Any, path: Any, fail) -> str:
     """Band 1's vertical unit, a key of :data:`VERTICAL_UNITS`; an error for a file without a
     CRS or with a unit not listed."""
@@ -218,10 +228,12 @@ def _read_window(src: Any, frame: LocalFrame, target: tuple, unit_m: float, path
         raise fail("terrain.file", f"GeoTIFF {str(path)!r} has {(c1 - c0) * (r1 - r0):,} pixels under the "
                    f"mission box, above the limit of {MAX_WINDOW_PIXELS:,}; resample it coarser first")
     win = Window(c0, r0, c1 - c0, r1 - r0)
-    band = src.read(1, window=win, masked=True).astype(np.float64).filled(np.nan)
+    scale, offset = _band_scaling(src, path, fail)
+    raw = src.read(1, window=win, masked=True).astype(np.float64).filled(np.nan)
+    band = raw * scale + offset  # the heights GDAL and QGIS read (int16 DEMs are often scaled)
     deep = band * unit_m < VOID_BELOW_M
     if deep.any():
-        v = float(band[deep][0])
+        v = float(raw[deep][0])
         tag = "no nodata tag" if src.nodata is None else f"nodata tagged as {src.nodata:g}, not this"
         raise fail("terrain.file", f"GeoTIFF {str(path)!r} has {int(deep.sum())} cells of height {v:g} "
                    f"under the mission box, below {VOID_BELOW_M:g} m (deeper than any ocean: a void "
