@@ -330,3 +330,24 @@ def test_scenarios_with_legs_that_may_have_no_heading_are_refused():
             scenarios.check(s.replace(l_min=np.float32(tiny)))
     with pytest.raises(scenarios.ScenarioError, match="alpha_max: must lie strictly between"):
         scenarios.check(s.replace(alpha_max=np.float32(math.pi / 2)))
+
+
+def test_tolerance_follows_the_path_not_the_box():
+    """A box with no floor (lower z = -2.5e7 m) made the tolerance 25 m: a path 20 m inside a
+    zone of radius 3000 m and 12 m short of h_min was certified. The tolerance is now the
+    path's own altitude scale (1e-6 x (300 + 50) m)."""
+    sc = scenarios.make(
+        name="bigbox", units="m", zones=[(15000.0, 15000.0, 3000.0)],
+        terrain=terrain.analytic([250.0], [15000.0], [18000.0], [4.0e6], [4.0e6]),
+        start=(1000.0, 15000.0, 300.0), end=(29000.0, 15000.0, 300.0),
+        lower=(0.0, 0.0, -2.5e7), upper=(30000.0, 30000.0, 1000.0), h_min=50.0,
+        theta_max_deg=120.0, alpha_max_deg=45.0, l_min=10.0, l_max=30000.0, n_waypoints=5,
+        constraint_model="safe")
+    p = np.array([[1000, 15000, 300], [9000, 17980, 288], [15000, 17980, 288],
+                  [21000, 17980, 288], [29000, 15000, 300]], float)
+    # independent: segment 2 runs along y = 17980, 20 m inside the circle's top at y = 18000
+    assert 15000 + 3000 - 17980 == 20
+    c = problem.certify(p, sc)
+    assert c.tolerance == pytest.approx(1e-6 * (300 + 50))
+    assert not c.nofly_ok and float(c.nofly_margin) == pytest.approx(-20.0, abs=1e-3)
+    assert not c.clearance_ok and not bool(c.certified)

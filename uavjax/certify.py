@@ -18,7 +18,8 @@ the continuous polyline, not at samples:
 
 Everything is float64 NumPy (the terrain too), with one stated tolerance: a limit passes
 when it holds to within ``tolerance`` (lengths and clearance, in the map's unit) or 1e-3
-degrees (angles). ``tolerance = 1e-6 max(1, |z|_max + h_min)``: millimetres on a km map.
+degrees (angles). ``tolerance = 1e-6 max(1, |z|_max + h_min)``, ``|z|_max`` the paths' largest altitude:
+millimetres on a km map.
 """
 
 from __future__ import annotations
@@ -409,11 +410,12 @@ def _polygon_limits(scenario) -> tuple:
 
 
 def _scale(scenario: Scenario, p: np.ndarray) -> float:
-    """The height scale of the rounding tolerance: the largest altitude involved plus h_min."""
-    zs = [np.abs(np.asarray(scenario.upper, np.float64)[2]), np.abs(np.asarray(scenario.lower, np.float64)[2])]
-    if p.size:
-        zs.append(np.abs(p[..., 2]).max())
-    return max(1.0, float(max(zs)) + abs(float(np.asarray(scenario.h_min))))
+    """The height scale of the rounding tolerance: the largest altitude of the paths plus
+    h_min (the magnitudes the float32 model rounds: where the ground is far from the path, the
+    clearance is far from the limit). Not the box: a box with no floor (``lower z = -2.5e7``)
+    made the tolerance 25 m, and certified paths 20 m inside a zone."""
+    z = float(np.abs(p[..., 2]).max()) if p.size else 0.0
+    return max(1.0, z + abs(float(np.asarray(scenario.h_min))))
 
 
 def certify(paths: Any, scenario: Scenario, tolerance: float | None = None) -> Certificate:
