@@ -341,3 +341,32 @@ def test_a_map_reaching_a_pole_is_refused_and_a_ring_round_one_is_not_exported(t
     path = np.linspace(np.asarray(sc.start, float), np.asarray(sc.end, float), 6)
     with pytest.raises(ValueError, match="^a no-fly zone encloses the north pole, which a latitude/longitude"):
         E.export(path, polar, tmp_path / "out", formats=("geojson",), force=True)
+
+
+@pytest.mark.parametrize("where", ["geojson", "toml"])
+def test_a_circle_zone_holds_its_ground_circle_far_from_the_meridian(tmp_path, where):
+    """A 20 km zone 110 km east of the frame's meridian: the frame stretches lengths by
+    1 + E^2 / 2R^2 there, and the model's circle (radius 20 km in the frame) sat 3 m inside the
+    ground circle, so a path certified in the frame crossed the zone on the ground. Every
+    point of the model circle, taken back to the ground by the frame's published projection,
+    must lie at least 20 km (geodesic, WGS84) from the centre."""
+    centre = (11.9, 45.0)
+    doc = lonlat_doc([9.2, 44.2, 0.5], [11.8, 45.8, 0.6], [9.0, 44.0, 0.0], [12.0, 46.0, 3.0])
+    doc["limits"]["l_max"] = 40.0
+    if where == "geojson":
+        (tmp_path / "z.geojson").write_text(json.dumps({"type": "FeatureCollection", "features": [
+            {"type": "Feature", "properties": {"radius_m": 20000.0},
+             "geometry": {"type": "Point", "coordinates": list(centre)}}]}))
+        doc["zones_file"] = "z.geojson"
+    else:
+        doc["zones"] = [{"x": centre[0], "y": centre[1], "r": 20.0}]  # km, the file's units
+    p = tmp_path / "wide.toml"
+    p.write_text(dumps(doc))
+    sc = scenarios.load(p)
+    (cx, cy), r = np.asarray(sc.zones_xy, np.float64)[0], float(np.asarray(sc.zones_r)[0])
+    assert cx > 100.0  # the case has teeth: far east of the meridian (scale error 1.5e-4)
+    a = np.linspace(0.0, 2.0 * np.pi, 7200, endpoint=False)
+    lon, lat = tmerc(sc.origin).transform(1000.0 * (cx + r * np.cos(a)), 1000.0 * (cy + r * np.sin(a)),
+                                          direction="INVERSE")
+    _, _, d = pyproj.Geod(ellps="WGS84").inv(np.full(a.size, centre[0]), np.full(a.size, centre[1]), lon, lat)
+    assert d.min() >= 20000.0 and d.max() < 20000.0 * 1.001, (d.min(), d.max())

@@ -27,7 +27,8 @@ import numpy as np
 
 from uavjax.geo import GeoError, cut, require
 
-__all__ = ["LocalFrame", "frame", "parse_crs", "UNIT_METRES", "ORIGIN_LAT_LIMIT", "scale_error"]
+__all__ = ["LocalFrame", "frame", "parse_crs", "UNIT_METRES", "ORIGIN_LAT_LIMIT", "scale_error",
+           "covering_radius"]
 
 UNIT_METRES = {"km": 1000.0, "m": 1.0}
 
@@ -36,6 +37,23 @@ def scale_error(easting_m: float) -> float:
     """The transverse Mercator's scale error ``k - 1`` at ``easting_m`` from the central
     meridian, to second order on a sphere of radius 6371 km (the number the docs quote)."""
     return easting_m**2 / (2.0 * 6_371_000.0**2)
+
+
+#: WGS84's smallest radius of curvature (the meridian's, at the equator), metres.
+_R_MIN_M = 6_335_439.0
+
+
+def covering_radius(easting_m: float, r_m: float) -> float:
+    """The radius (metres of the frame) of a circle about the frame image of a point at
+    ``easting_m`` that holds the image of the ground circle of radius ``r_m`` about it.
+
+    The projection is conformal and stretches lengths by its scale ``k``, which grows away
+    from the central meridian, ``k <= cosh(E / R)`` at easting ``E`` (``R`` the ellipsoid's
+    smallest radius); a ground path of length ``r_m`` from the centre maps to one no longer
+    than ``k_max r_m``, ``k_max`` at the disc's point farthest from the meridian. Without it a
+    20 km zone 110 km east of the meridian sat 3 m short of its ground circle, and a path
+    certified in the frame crossed the zone on the ground."""
+    return float(r_m) * math.cosh((abs(float(easting_m)) + float(r_m)) / _R_MIN_M) * (1.0 + 1e-12)
 
 
 def parse_crs(text: Any, field: str = "crs") -> Any:

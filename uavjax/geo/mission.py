@@ -18,7 +18,7 @@ from collections.abc import Callable
 import numpy as np
 
 from uavjax.geo import GeoError
-from uavjax.geo.frame import ORIGIN_LAT_LIMIT, LocalFrame, frame, parse_crs
+from uavjax.geo.frame import ORIGIN_LAT_LIMIT, LocalFrame, covering_radius, frame, parse_crs
 
 __all__ = ["GeoMission", "convert"]
 
@@ -75,7 +75,8 @@ def convert(
     zl = []
     for i, (zx, zy, zr) in enumerate(zones):
         x, y, _ = pt((zx, zy, 0.0), f"zones[{i}]")
-        zl.append((x, y, zr))
+        # r is a ground distance; the frame stretches it away from its central meridian
+        zl.append((x, y, covering_radius(x * fr.scale, zr * fr.scale) / fr.scale))
     return GeoMission(fr, s, e, lo, hi, zl)
 
 

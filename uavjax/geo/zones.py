@@ -25,7 +25,7 @@ from typing import Any
 import numpy as np
 
 from uavjax.geo import GeoError, cut, require
-from uavjax.geo.frame import LocalFrame, parse_crs
+from uavjax.geo.frame import LocalFrame, covering_radius, parse_crs
 
 __all__ = ["ZoneSet", "load_zones", "point_in_polygon", "densify", "CHORD_TOLERANCE_M", "MAX_ADDED_VERTICES",
            "ZONE_GROWTH_M"]
@@ -255,8 +255,9 @@ def load_zones(path: Any, frame: LocalFrame, fail: Callable[[str, str], Exceptio
             # Compared, not converted: NaN, infinity and a 400-digit integer all fail it.
             if isinstance(r, bool) or not isinstance(r, (int, float)) or not 0 < r <= 1e9:
                 raise fail("zones_file", f"{where}: a Point zone needs a property radius_m in (0, 1e9] (metres), got {_quote(r)}")
-            x, y = project([geom.x], [geom.y])
-            circles.append((float(x[0]) / frame.scale, float(y[0]) / frame.scale, float(r) / frame.scale))
+            x, y = project([geom.x], [geom.y])  # metres of the frame
+            circles.append((float(x[0]) / frame.scale, float(y[0]) / frame.scale,
+                            covering_radius(float(x[0]), float(r)) / frame.scale))
             continue
         if geom.geom_type not in ("Polygon", "MultiPolygon"):
             raise fail("zones_file", f"{where}: geometry {geom.geom_type} is not a zone (Point with radius_m, Polygon or MultiPolygon)")
