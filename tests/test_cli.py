@@ -52,7 +52,26 @@ def easy_run(tmp_path_factory):
     out = d / "run"
     rc, stdout, stderr = main(scen, *TINY, "--export", FORMATS, "--out", out)
     assert rc == 0, stderr
-    return {"out": out, "stdout": stdout, "scenario": scenarios.load(scen), "file": scen}
+    return {"out": out, "stdout": stdout, "stderr": stderr, "scenario": scenarios.load(scen), "file": scen}
+
+
+def test_export_without_an_origin_warns_on_the_terminal(tmp_path, capsys):
+    """The files carry "do not fly" but the autopilots' planners show no such text."""
+    import argparse
+    import types
+
+    from test_polish import kinked
+
+    from uavjax import run as cli
+
+    sc1 = scenarios.get("scenario1")
+    assert sc1.origin is None
+    folder = types.SimpleNamespace(partial=str(tmp_path), out=str(tmp_path))
+    args = argparse.Namespace(force=False, algorithm="ansga3-pps")
+    cli._export(args, sc1, folder, "scenario1", kinked(sc1), ["plan"], True)
+    err = capsys.readouterr().err.splitlines()
+    assert len(err) == 1 and err[0].strip().startswith("WARNING: scenario 'scenario1' has no geographic origin")
+    assert err[0].endswith("do not fly these files"), err
 
 
 def _path_of(decision, scen):

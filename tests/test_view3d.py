@@ -87,3 +87,18 @@ def test_the_error_check_has_teeth(tmp_path):
                       "<script>noSuchFunction();</script></body></html>", encoding="utf-8")
     log = open_in_browser(broken, tmp_path)
     assert 'data-uavjax-errors="noSuchFunction' in log or "data-uavjax-errors=\"Uncaught ReferenceError" in log, log[-2000:]
+
+
+def test_the_page_of_an_uncertified_path_says_so():
+    """A --force'd path: every exported file and the clearance PNG warned, the page did not."""
+    from test_polish import kinked
+
+    from uavjax import problem
+
+    sc1 = scenarios.get("scenario1")
+    good, low = kinked(sc1), kinked(sc1, low=True)
+    assert bool(problem.certify(good, sc1).certified) and not bool(problem.certify(low, sc1).certified)
+    title = view3d.figure(sc1, good, n=8).layout.title.text
+    assert "NOT CERTIFIED" not in title and title.endswith("planned path")
+    title = view3d.figure(sc1, low, n=8).layout.title.text
+    assert title.startswith("<span style='color:") and "<b>NOT CERTIFIED</b>: terrain: clearance short" in title

@@ -15,6 +15,7 @@ red line at the top), a drawn figure sets ``data-uavjax-drawn="1"``, and each re
 from __future__ import annotations
 
 import os
+from html import escape as html_escape
 from typing import Any
 
 import numpy as np
@@ -100,6 +101,17 @@ def _zones(go: Any, scenario: Any, z0: float, z1: float) -> list:
     return out
 
 
+def _not_certified(scenario: Any, path: np.ndarray) -> str:
+    """Why ``path`` fails :func:`uavjax.problem.certify` (its reasons), or "" if it passes."""
+    from uavjax.problem import certify  # the user's side sits above the model
+
+    cert = certify(np.asarray(path, np.float32), scenario)
+    if bool(np.all(cert.certified)):
+        return ""
+    reasons = cert.reasons()
+    return "; ".join(reasons[:2]) if reasons else "certify rejects it"
+
+
 def figure(scenario: Any, path: Any, objectives: Any = None, chosen: int | None = None,
            title: str | None = None, n: int = 120) -> Any:
     """The plotly figure: 3-D scene on the left; front and clearance profile on the right.
@@ -144,8 +156,12 @@ def figure(scenario: Any, path: Any, objectives: Any = None, chosen: int | None 
     fig.add_hline(y=h_min, line={"color": _ZONE, "dash": "dash"}, row=2, col=2,
                   annotation_text=f"h_min = {h_min:g} {u}")
     span = np.asarray(scenario.upper, float)[:2] - np.asarray(scenario.lower, float)[:2]
+    title = title or f"{getattr(scenario, 'name', 'mission')}: planned path"
+    warning = _not_certified(scenario, p)
+    if warning:  # a --force'd path: the page says so first, as every exported file does
+        title = f"<span style='color:{_ZONE}'><b>NOT CERTIFIED</b>: {html_escape(warning)}</span><br>{title}"
     fig.update_layout(
-        title=title or f"{getattr(scenario, 'name', 'mission')}: planned path",
+        title=title,
         height=820, autosize=True, margin={"l": 10, "r": 10, "t": 60, "b": 40},
         scene={"xaxis_title": f"x east ({u})", "yaxis_title": f"y north ({u})",
                "zaxis_title": f"z ({u})", "aspectmode": "manual",
