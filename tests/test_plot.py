@@ -119,6 +119,34 @@ def test_3d_view(sc3, path3):
     plt.close(fig)
 
 
+def test_3d_view_draws_polygon_zones(sc3, path3):
+    """Polygon zones were left out of the 3-D picture (the top view and the page drew them)."""
+    from mpl_toolkits.mplot3d.art3d import Poly3DCollection
+
+    square = np.array([[100.0, 100.0], [140.0, 100.0], [140.0, 140.0], [100.0, 140.0]])
+    sc = sc3.replace(**scenarios._poly_fields([square]))
+    fig = plot.plot_3d(sc, path3, n=30)
+    surfaces = [c for c in fig.axes[0].collections if isinstance(c, Poly3DCollection)]
+    assert len(surfaces) == 1 + sc3.zones_r.shape[0] + 1  # terrain, cylinders, one wall
+    plt.close(fig)
+
+
+def test_front_tells_dominated_from_infeasible_and_follows_the_units():
+    """The CLI passed the front mask as the feasible mask: feasible dominated members were
+    drawn and labelled "infeasible"; f2's label said km on a map in metres."""
+    F = np.c_[np.linspace(1, 1.3, 10), np.linspace(2.0, 1.0, 10)]
+    feas = np.ones(10, bool)
+    feas[:2] = False
+    front = np.zeros(10, bool)
+    front[5:] = True
+    fig = plot.plot_front(F, feas, front=front, units="m")
+    ax = fig.axes[0]
+    by = {c.get_label(): len(c.get_offsets()) for c in ax.collections}
+    assert by == {"front": 5, "dominated (feasible)": 3, "infeasible": 2}, by
+    assert ax.get_ylabel() == "f2: mean clearance above terrain (m)"
+    plt.close(fig)
+
+
 def test_front_marks_knee():
     rng = np.random.default_rng(0)
     F = np.c_[np.linspace(1, 1.3, 30), 1 / np.linspace(1, 1.3, 30)]

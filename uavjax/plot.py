@@ -163,7 +163,9 @@ def plot_top(
     ax.set_xlabel(f"x, east ({u})")
     ax.set_ylabel(f"y, north ({u})")
     ax.set_title(title or f"{scenario.name}: top view")
-    ax.legend(handles=handles, loc="upper left", fontsize=8, framealpha=0.85)
+    # "best" keeps the legend off the start and the goal (the upper left hid the goal of a map
+    # whose goal lies there)
+    ax.legend(handles=handles, loc="best", fontsize=8, framealpha=0.85)
     return fig
 
 
@@ -337,6 +339,16 @@ def plot_3d(scenario: Any, path: Any = None, ax: Any = None, n: int = 80,
                         alpha=0.25, linewidth=0, shade=False, zorder=2)
         ax.plot(cx + r * np.cos(t), cy + r * np.sin(t), np.full_like(t, top), color=_ZONE_COLOUR,
                 lw=1, zorder=3)
+    from uavjax.export import _polygons  # polygon zones, as the exports and the top view read them
+
+    rings = _polygons(scenario)
+    for ring in rings:  # walls up to the ceiling, like the circles' cylinders
+        q = np.asarray(ring, float)
+        q = np.vstack([q, q[:1]]) if not np.array_equal(q[0], q[-1]) else q
+        ax.plot_surface(np.vstack([q[:, 0], q[:, 0]]), np.vstack([q[:, 1], q[:, 1]]),
+                        np.vstack([np.zeros(len(q)), np.full(len(q), top)]), color=_ZONE_COLOUR,
+                        alpha=0.25, linewidth=0, shade=False, zorder=2)
+        ax.plot(q[:, 0], q[:, 1], np.full(len(q), top), color=_ZONE_COLOUR, lw=1, zorder=3)
     if path is not None:
         for k, p in enumerate(_paths_list(path)):
             ax.plot(p[:, 0], p[:, 1], p[:, 2], "-o", color=_PATH_COLOURS[k % len(_PATH_COLOURS)],
@@ -353,8 +365,8 @@ def plot_3d(scenario: Any, path: Any = None, ax: Any = None, n: int = 80,
     ax.set_xlabel(f"x, east ({u})")
     ax.set_ylabel(f"y, north ({u})")
     ax.set_zlabel(f"altitude ({u})")
-    ax.set_title(title or f"{scenario.name}: 3-D view" + (" (red: no-fly zones)" if len(rr) else ""))
-    ax.legend(loc="upper left", fontsize=8)
+    ax.set_title(title or f"{scenario.name}: 3-D view" + (" (red: no-fly zones)" if len(rr) or rings else ""))
+    ax.legend(loc="best", fontsize=8)
     return fig
 
 
@@ -365,12 +377,16 @@ def plot_front(
     ax: Any = None,
     labels: Sequence[str] | None = None,
     title: str | None = None,
+    front: Any = None,
+    units: str = "km",
 ) -> Any:
     """Final objectives ``(N, 2)`` or fronts of several runs ``(R, N, 2)``.
 
     Feasible members are filled markers (one colour per run), infeasible ones small grey
-    crosses; ``knee_index`` (an int for ``(N, 2)``, or ``(R,)`` ints, negative = none) marks
-    the knee with a star.
+    crosses; with ``front`` (a mask like ``feasible``) only the front's feasible members are
+    filled and the other feasible ones are hollow, labelled "dominated". ``knee_index`` (an int
+    for ``(N, 2)``, or ``(R,)`` ints, negative = none) marks the knee with a star. ``units``:
+    the scenario's, for f2.
     """
     fig, ax = _new_ax(ax, figsize=(7, 5.5))
     F = np.asarray(objectives, float)
@@ -378,26 +394,37 @@ def plot_front(
         F = F[None]
     R = F.shape[0]
     feas = np.ones(F.shape[:2], bool) if feasible is None else np.asarray(feasible, bool).reshape(F.shape[:2])
+    on = feas if front is None else np.asarray(front, bool).reshape(F.shape[:2]) & feas
     knees = None if knee_index is None else np.asarray(knee_index).reshape(-1)
     cmap = plt.get_cmap("viridis")
-    shown_infeasible = False
+    shown = set()
+
+    def once(label):
+        if label in shown:
+            return None
+        shown.add(label)
+        return label
+
     for r in range(R):
         colour = _PATH_COLOURS[1] if R == 1 else cmap(r / max(R - 1, 1))
         lab = labels[r] if labels is not None and r < len(labels) else (
-            "feasible" if R == 1 else (f"run {r}" if R <= 8 else None))
-        f, m = F[r], feas[r]
+            ("front" if front is not None else "feasible") if R == 1 else (f"run {r}" if R <= 8 else None))
+        f, m = F[r], on[r]
         if np.any(m):
             ax.scatter(f[m, 0], f[m, 1], s=22, color=colour, alpha=0.8, edgecolors="none", label=lab)
-        if np.any(~m):
-            ax.scatter(f[~m, 0], f[~m, 1], s=12, marker="x", color="0.6", alpha=0.6,
-                       label=None if shown_infeasible else "infeasible")
-            shown_infeasible = True
+        dominated = feas[r] & ~m
+        if np.any(dominated):
+            ax.scatter(f[dominated, 0], f[dominated, 1], s=14, facecolors="none", edgecolors="0.55",
+                       linewidths=0.7, label=once("dominated (feasible)"))
+        if np.any(~feas[r]):
+            ax.scatter(f[~feas[r], 0], f[~feas[r], 1], s=12, marker="x", color="0.6", alpha=0.6,
+                       label=once("infeasible"))
         if knees is not None and r < len(knees) and knees[r] >= 0:
             k = int(knees[r])
             ax.scatter(F[r, k, 0], F[r, k, 1], marker="*", s=260, color="#ffd700", edgecolors="k",
                        zorder=6, label="knee" if r == 0 else None)
     ax.set_xlabel("f1: path length / straight distance")
-    ax.set_ylabel("f2: mean clearance above terrain (km)")
+    ax.set_ylabel(f"f2: mean clearance above terrain ({units})")
     ax.set_title(title or ("Pareto front" if R == 1 else f"final fronts of {R} runs"))
     ax.grid(alpha=0.3)
     if ax.get_legend_handles_labels()[0]:

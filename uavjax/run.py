@@ -585,7 +585,8 @@ def _plots(out, scen, result, info, chosen) -> None:
         plot.save(plot.plot_3d(scen, chosen), os.path.join(out, "knee_3d.png"))
     m = info["median_run"]
     knee = np.where(info["certified_knee_index"] >= 0, info["certified_knee_index"], info["knee_index"])
-    plot.save(plot.plot_front(result.objectives, info["front_mask"], knee_index=knee),
+    plot.save(plot.plot_front(result.objectives, np.asarray(result.cv) <= 0, knee_index=knee,
+                              front=info["front_mask"], units=scen.units),
               os.path.join(out, "fronts.png"))
     if result.history:
         marks = info["first_feasible"]["generation"]
