@@ -183,6 +183,8 @@ GRID_CASES = [
     ("x distinct only in float64", dict(x=[0.0, 1.0, 1.0 + 1e-12], y=[0.0, 1.0]), "", "float32"),
     ("x decreasing", dict(x=[0.0, 2.0, 1.0], y=[0.0, 1.0]), "", "strictly increasing"),
     ("z scaled past 1e9", dict(x=[0.0, 1.0, 2.0], y=[0.0, 1.0]), "z_scale = 1e12\n", "terrain.z_scale"),
+    # a grid beside the box made the whole map its edge height (a DEM in the crs's numbers)
+    ("grid outside the box", dict(x=[5000.0, 5001.0, 5002.0], y=[0.0, 1.0]), "", "none of the box"),
 ]
 
 

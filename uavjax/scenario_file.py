@@ -430,7 +430,9 @@ def _read_terrain(f: _File, doc: dict, p: Path, units: str, geo: _GeoInput, lowe
     kind = f.string(te.get("type"), "terrain.type", ("peaks", "grid", "geotiff"))
     f.table(te, "terrain", f"terrain.{kind}")
     if kind == "grid":
-        return _read_grid(f, te, p, units, geo.origin[2] if geo.origin else 0.0)
+        g = _read_grid(f, te, p, units, geo.origin[2] if geo.origin else 0.0)
+        _check_grid_meets_box(f, g, lower, upper, geo)
+        return g
     if kind == "geotiff":
         return geo.geotiff(te, lower, upper)
     pk = te["peaks"]
@@ -444,6 +446,20 @@ def _read_terrain(f: _File, doc: dict, p: Path, units: str, geo: _GeoInput, lowe
             lo_open = k in ("L1", "L2")
             cols[k].append(f.number(row[k], f"{fld}.{k}", lo=0 if lo_open else None, lo_open=lo_open))
     return analytic(**cols)
+
+
+def _check_grid_meets_box(f: _File, g: GridTerrain, lower, upper, geo: _GeoInput) -> None:
+    """A grid covering part of the box is clamped beyond its edge; one that covers none of it
+    would make the whole map one edge height (a grid written in the file's ``crs``, read in
+    the local frame, did so: a path through a 1000 m hill was certified)."""
+    gx, gy = np.asarray(g.x, np.float64), np.asarray(g.y, np.float64)
+    if gx[-1] >= lower[0] and gx[0] <= upper[0] and gy[-1] >= lower[1] and gy[0] <= upper[1]:
+        return
+    frame_note = (" (under crs, a grid's x and y are in the local frame, metres or km from the "
+                  "origin, not in the crs)" if geo.crs is not None else "")
+    raise f.fail("terrain.file", f"the grid covers x {gx[0]:.6g}..{gx[-1]:.6g}, y {gy[0]:.6g}..{gy[-1]:.6g}, "
+                                 f"none of the box x {lower[0]:.6g}..{upper[0]:.6g}, y {lower[1]:.6g}..{upper[1]:.6g}"
+                                 f"{frame_note}")
 
 
 def _read_zones(f: _File, doc: dict) -> list[tuple[float, float, float]]:
