@@ -113,6 +113,7 @@ def test_run_writes_one_complete_folder(easy_run):
     assert "checkpoint.npz" not in names and not os.path.exists(f"{out}.partial")
     saved = json.loads((out / "settings.json").read_text())
     assert saved["out"] == str(out) and os.path.isabs(saved["scenario"])
+    assert saved["files"] == sorted(names - {"settings.json"})  # what a later run may replace
     for png in ("fronts.png", "convergence.png"):
         assert (out / png).read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
 

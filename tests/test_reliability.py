@@ -333,6 +333,27 @@ def test_out_folder_with_a_corrupt_record_is_not_taken_for_a_run(tmp_path):
     assert (tmp_path / "run" / "settings.json").read_text() == "{"
 
 
+def test_out_run_folder_holding_a_file_of_the_users_is_refused(tmp_path):
+    """A run replaces its folder whole: a file the earlier run did not write (listed in its
+    record) was deleted with it, silently."""
+    run = tmp_path / "run"
+    run.mkdir()
+    record = {"argv": ["scenario2"], "out": str(run), "scenario": "scenario2",
+              "scenario_fingerprint": "x", "files": ["summary.json"]}
+    (run / "settings.json").write_text(json.dumps(record))
+    (run / "summary.json").write_text("{}")
+    (run / "myfile.txt").write_text("mine")
+    before = tree_digest(run)
+    rc, _, err = main("scenario2", *TINY, "--out", run)
+    assert_one_line(rc, err, "also holds files the run did not write ('myfile.txt')")
+    assert tree_digest(run) == before
+    # a record without the list (an older run) is replaced as before; one whose settings.json
+    # is not a record says so
+    (run / "settings.json").write_text(json.dumps({"not": "a record"}))
+    rc, _, err = main("scenario2", *TINY, "--out", run)
+    assert_one_line(rc, err, "its settings.json is not a uavjax run record")
+
+
 # ------------------------------------------------------------------------------ resume
 
 def _partial(tmp_path, scen_file=None, **over) -> tuple:

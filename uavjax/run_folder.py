@@ -52,6 +52,19 @@ def _is_run_folder(path: str) -> bool:
     return isinstance(doc, dict) and "argv" in doc
 
 
+def _foreign_files(path: str, entries: list[str]) -> list[str]:
+    """The entries of run folder ``path`` that its record does not list (none for a folder
+    written before runs listed their files)."""
+    try:
+        with open(os.path.join(path, SETTINGS)) as fh:
+            listed = json.load(fh).get("files")
+    except (OSError, ValueError, AttributeError):
+        return []
+    if not isinstance(listed, list):
+        return []
+    return sorted(set(entries) - set(listed) - {SETTINGS})
+
+
 def _writable(path: str) -> bool:
     return os.access(path, os.W_OK | os.X_OK)
 
@@ -98,8 +111,16 @@ class RunFolder:
             except OSError as e:
                 raise _os_error(out, e) from None
             if entries and not _is_run_folder(out):
+                why = ("its settings.json is not a uavjax run record" if SETTINGS in entries
+                       else "no settings.json")
                 raise FolderError(f"--out: {_q(out)} is not empty and not a uavjax run folder "
-                                  "(no settings.json); a run replaces its folder whole, so give a new or empty one")
+                                  f"({why}); a run replaces its folder whole, so give a new or empty one")
+            foreign = _foreign_files(out, entries)
+            if foreign:
+                raise FolderError(f"--out: {_q(out)} is a uavjax run folder that also holds files the "
+                                  f"run did not write ({', '.join(map(repr, foreign[:3]))}"
+                                  f"{' ...' if len(foreign) > 3 else ''}); a run replaces its folder "
+                                  "whole, so move them or give another folder")
             if not _writable(out):
                 raise FolderError(f"--out: {_q(out)} is not writable")
         folder = cls(out)
@@ -159,11 +180,18 @@ class RunFolder:
 
     def finish(self) -> None:
         """Replace ``out`` with the completed ``partial`` (the checkpoint and any temporary
-        file left by a killed writer are removed first)."""
+        file left by a killed writer are removed first). The run record gets the list of the
+        files the run wrote, so that a later run into the folder can tell a file of the user's
+        from its own."""
         try:
             for name in os.listdir(self.partial):
                 if name.startswith(TMP_PREFIX) or name.endswith(".tmp.npz") or name == CHECKPOINT:
                     os.unlink(os.path.join(self.partial, name))
+            record = os.path.join(self.partial, SETTINGS)
+            if os.path.isfile(record):
+                doc = _read_settings(record)
+                doc["files"] = sorted(n for n in os.listdir(self.partial) if n != SETTINGS)
+                atomic_write_json(record, doc)
             if os.path.exists(self.out):
                 old = f"{self.out}.old-{os.getpid()}"
                 os.rename(self.out, old)
