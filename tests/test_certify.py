@@ -197,7 +197,7 @@ def _peak_scenario(n_samples_safe=20):
     """Level ground 0 (h1 <= 0 along y = 150) and one narrow peak of height 3 at (150.3, 150),
     about 0.7 km wide; the path flies at 3.2 along y = 150, so it passes 0.2 above the top,
     0.3 short of h_min."""
-    t = terrain.analytic([3.0], [150.3], [150.0], [0.5], [0.5])
+    t = terrain.analytic([3.0], [np.float32(150.3)], [150.0], [0.5], [0.5])  # a float32 centre: not lifted
     return scenarios.make(name="narrow", terrain=t, start=(100, 150, 3.2), end=(200, 150, 3.2),
                           lower=(0, 0, 0), upper=(300, 300, 6), h_min=0.5, theta_max_deg=60,
                           alpha_max_deg=30, l_min=1.5, l_max=200, constraint_model="safe",

@@ -13,7 +13,7 @@ import numpy as np
 from reference_model import grid_height
 
 from uavjax import problem, scenarios, terrain
-from uavjax.terrain_bounds import height64, to64
+from uavjax.terrain_bounds import _h2_64, height64, to64
 
 E0 = 4_000_000.13  # an easting in metres: float32 rounds it to 4000000.0 (0.13 m away)
 
@@ -86,3 +86,28 @@ def test_a_path_through_the_given_zone_is_not_certified():
     assert 300.0 - (4_001_800.0 - 4_001_500.12) > 0.1
     cert = problem.certify(path, sc)
     assert not bool(cert.certified) and float(cert.nofly_margin) < 0
+
+
+def test_rounded_peaks_stay_above_the_given_peaks():
+    """A peak centred at easting 4001500.13 moves 0.12 m in float32; on its 11 m/m flank a
+    path certified 0.08 m above h_min flew 1.2 m below it over the peak as given."""
+    h, o1, o2, L = [300.0, 120.0], [4_001_500.13, 4_000_900.0], [1_500.0, 1_700.37], [400.0, 900.0]
+    t = terrain.analytic(h, o1, o2, L, L)
+    assert t.h.shape == (3,) and float(t.L1[-1]) == float(np.float32(terrain.FLAT_L))  # the lift: a flat peak
+    rng = np.random.default_rng(0)
+    x = rng.uniform(4_001_400.0, 4_001_600.0, 20000)
+    y = rng.uniform(1_400.0, 1_800.0, 20000)
+    given = sum(hk * np.exp(-((x - a) ** 2) / lk - ((y - b) ** 2) / lk)
+                for hk, a, b, lk in zip(h, o1, o2, L, strict=True))
+    # the map is max(h1, peaks) with the same h1 in both: the peaks' part decides
+    model = _h2_64(x, y, to64(t))
+    assert np.all(model >= given), float(np.min(model - given))
+    plain = terrain.AnalyticTerrain(*(a[:-1] for a in t))  # without the lift: below the given
+    assert float(np.min(_h2_64(x, y, to64(plain)) - given)) < -0.5
+    # the lift is the bound, not more: sum of steepest slopes x moves, about 1.2 m here
+    assert float(t.h[-1]) < 2.0
+    # exact centres: no flat peak, the fields as given
+    exact = terrain.analytic([1.0, 2.0], [10.0, 20.5], [3.25, 4.0], [5.0, 6.0], [5.0, 6.0])
+    assert exact.h.shape == (2,)
+    sc3 = scenarios.get("scenario3")
+    assert not np.any(np.asarray(sc3.terrain.L1) == np.float32(terrain.FLAT_L))

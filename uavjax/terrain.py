@@ -68,12 +68,35 @@ class UniformGridTerrain(GridTerrain):
     __slots__ = ()
 
 
+#: ``L`` of the flat "peak" that carries :func:`analytic`'s lift: ``exp(-d^2 / L)`` is 1 in
+#: float32 for any distance on a map (below 1e9), so the peak adds its height everywhere.
+FLAT_L = 1e30
+
+
 def analytic(h, o1, o2, L1, L2) -> AnalyticTerrain:
-    """An :class:`AnalyticTerrain` from five equal-length sequences (cast to float32)."""
-    arrs = [jnp.asarray(np.asarray(a, dtype=np.float32).reshape(-1)) for a in (h, o1, o2, L1, L2)]
-    if len({a.shape for a in arrs}) != 1:
-        raise ValueError(f"AnalyticTerrain fields must have equal length, got {[a.shape for a in arrs]}")
-    return AnalyticTerrain(*arrs)
+    """An :class:`AnalyticTerrain` from five equal-length sequences (cast to float32).
+
+    A peak centre float32 cannot hold exactly moves the peak by up to half a float32 step
+    (0.125 m at 4e6), which on its flank lowers the ground by the slope times the move. When
+    any centre moves, one flat peak (``L = FLAT_L``) of height
+    ``sum_k |h_k| sqrt(2 / (e min(L1_k, L2_k))) |move_k|`` (each peak's steepest slope times its
+    move) is added, so the peaks' sum, and the map ``max(h1, peaks)``, is nowhere below the
+    one given. Exact float32 centres (every built-in map) are kept as given.
+    """
+    arrs64 = [np.asarray(a, dtype=np.float64).reshape(-1) for a in (h, o1, o2, L1, L2)]
+    if len({a.shape for a in arrs64}) != 1:
+        raise ValueError(f"AnalyticTerrain fields must have equal length, got {[a.shape for a in arrs64]}")
+    arrs = [a.astype(np.float32) for a in arrs64]
+    h64, o1_64, o2_64, l1, l2 = arrs64
+    move = np.hypot(o1_64 - arrs[1].astype(np.float64), o2_64 - arrs[2].astype(np.float64))
+    if move.size and np.any(move > 0):
+        with np.errstate(all="ignore"):  # a bad L is refused by the callers' checks
+            slope = np.abs(h64) * np.sqrt(2.0 / (np.e * np.minimum(l1, l2)))
+        lift = float(np.nansum(np.where(move > 0, slope * move, 0.0)))
+        if np.isfinite(lift) and lift > 0:
+            extra = np.array([_round_up(lift), 0.0, 0.0, FLAT_L, FLAT_L], np.float32)
+            arrs = [np.append(a, v) for a, v in zip(arrs, extra, strict=True)]
+    return AnalyticTerrain(*(jnp.asarray(a) for a in arrs))
 
 
 #: float32's smallest normal number: XLA on CPU flushes smaller magnitudes (subnormals) to 0.
