@@ -163,6 +163,9 @@ def test_each_export_format_holds_the_chosen_path(easy_run):
     ref = _reference(out, easy_run["scenario"])
     m = summary["median_run"]
     path = ref["runs"][m]["paths"][summary["chosen"]["member"]]
+    # the record holds the path handed out (with --polish, no member of populations.npz)
+    np.testing.assert_allclose(summary["chosen"]["path"], path, rtol=1e-6)
+    assert summary["command"].startswith("python -m uavjax.run ") and "'" not in summary["command"][:24]
     assert sorted(os.path.basename(f) for f in summary["exported"]) == [
         "easy-ansga3-pps.geojson", "easy-ansga3-pps.plan", "easy-ansga3-pps.waypoints"]
     plan = json.loads((out / "easy-ansga3-pps.plan").read_text())

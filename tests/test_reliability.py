@@ -739,3 +739,21 @@ def test_data_fingerprint_sees_data_and_switches_but_not_the_name():
     assert api.data_fingerprint(s.replace(name="other")) == fp
     assert api.data_fingerprint(s.replace(zones_r=s.zones_r.at[0].add(1.0))) != fp
     assert api.data_fingerprint(s.replace(constraint_model="paper")) != fp
+
+
+def test_small_input_slips_get_a_clear_answer(tmp_path):
+    """A UTF-8 byte-order mark (Windows editors) was "Invalid statement (line 1, column 1)";
+    a blank name gave plots titled ": top view"; a file in the way of OUT.partial was called
+    an interrupted run, and --resume then said there was none."""
+    text = easy()
+    (tmp_path / "bom.toml").write_bytes(b"\xef\xbb\xbf" + text.encode())
+    (tmp_path / "plain.toml").write_text(text)
+    assert scenarios.equal(scenarios.load(tmp_path / "bom.toml"), scenarios.load(tmp_path / "plain.toml"))
+    blank = tmp_path / "blank.toml"
+    blank.write_text('name = "  "\n' + "\n".join(ln for ln in text.splitlines() if not ln.startswith("name")))
+    with pytest.raises(scenarios.ScenarioError, match=r"blank.toml: name: must not be blank"):
+        scenarios.load(blank)
+    (tmp_path / "q.partial").write_text("hi")
+    rc, _, err = main(str(tmp_path / "plain.toml"), *TINY, "--out", tmp_path / "q")
+    assert_one_line(rc, err, "q.partial' is in the way: it is not a folder")
+    assert (tmp_path / "q.partial").read_text() == "hi"

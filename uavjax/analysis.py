@@ -153,7 +153,7 @@ def format_table(name: str, algorithm: str, runs: int, info: dict, result, model
                       else "by the paper's sampled model, not certified")
     ff = info["first_feasible"]
     lines = [
-        f"{name} / {algorithm}: {runs} runs x {result.settings['generations']} generations, "
+        f"{name} / {algorithm}: {runs} run{'' if runs == 1 else 's'} x {result.settings['generations']} generations, "
         f"population {result.settings['pop_size']}, {model!r} constraint model",
         f"  runs ended feasible       {int(info['feasible'].sum())}/{runs}  (feasible: {feasible_means})",
         f"  runs with certified path  {int(info['front_certified'].sum())}/{runs}  (final front holds a member that certify accepts)",

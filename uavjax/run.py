@@ -15,6 +15,7 @@ from __future__ import annotations
 
 import argparse
 import os
+import shlex
 import sys
 import time
 from typing import Any
@@ -414,6 +415,10 @@ def _run(args, scen, folder: RunFolder, formats: list[str], argv: list[str]) -> 
             note = {**note, "certified": polish_report["after_certified"], "polished": True}
     elif polish_report is not None:
         polish_report.pop("path")
+    if chosen is not None and isinstance(note, dict):
+        # the path drawn and exported, in the scenario's frame: with --polish it is no member
+        # of populations.npz, and without --export it was written nowhere
+        note = {**note, "path": np.asarray(chosen, np.float64).tolist()}
     summary = _summary(args, label, scen, result, info, note, polish_report, t_wall)
     _write_results(folder, result, info)
     if formats:
@@ -491,7 +496,7 @@ def _summary(args, label, scen, result, info, note, polish_report, t_wall) -> di
     from uavjax.provenance import git_commit, machine, versions
 
     return {
-        "command": "python -m uavjax.run " + " ".join(args.argv),
+        "command": "python -m uavjax.run " + shlex.join(args.argv),  # pasteable into a shell
         "scenario": label,
         "constraint_model": scen.constraint_model,
         "feasible_means": ("certified by construction" if scen.constraint_model == "safe"

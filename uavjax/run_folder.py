@@ -124,6 +124,9 @@ class RunFolder:
             if not _writable(out):
                 raise FolderError(f"--out: {_q(out)} is not writable")
         folder = cls(out)
+        if os.path.lexists(folder.partial) and not os.path.isdir(folder.partial):
+            raise FolderError(f"--out: {_q(folder.partial)} is in the way: it is not a folder (a run "
+                              "writes there first); move it or give another --out")
         if os.path.lexists(folder.partial):
             raise FolderError(f"--out: {_q(folder.partial)} holds an interrupted run; continue it with "
                               f"--resume {out}, or delete that folder to start again")

@@ -159,6 +159,13 @@ class _File:
         return value
 
 
+def _nonempty(f: _File, name: str) -> str:
+    """A scenario's name titles its plots and files: blank, they would have none."""
+    if not name.strip():
+        raise f.fail("name", f"must not be blank, got {name!r} (leave it out to use the file's name)")
+    return name
+
+
 def _read_document(f: _File, p: Path) -> dict:
     if not p.is_file():
         raise f.fail("(file)", "no such scenario file" if not p.exists() else "not a regular file")
@@ -167,7 +174,9 @@ def _read_document(f: _File, p: Path) -> dict:
     except OSError as e:
         raise f.fail("(file)", f"cannot be read ({e.strerror or e})") from None
     try:
-        text = raw.decode("utf-8")
+        # utf-8-sig: a byte-order mark (as Windows editors save UTF-8) is not TOML, but it is
+        # no error of the user's either
+        text = raw.decode("utf-8-sig")
     except UnicodeDecodeError as e:
         raise f.fail("(encoding)", f"not UTF-8 text (byte 0x{raw[e.start]:02x} at offset {e.start})") from None
     try:
@@ -363,7 +372,7 @@ class _GeoInput:
 
 def _read_header(f: _File, doc: dict, p: Path) -> dict:
     out = {
-        "name": f.string(doc.get("name", p.stem), "name"),
+        "name": _nonempty(f, f.string(doc.get("name", p.stem), "name")),
         "constraint_model": f.string(doc.get("constraint_model", "safe"), "constraint_model", CONSTRAINT_MODELS),
         "literal_g3": f.boolean(doc.get("literal_g3", False), "literal_g3"),
         "units": f.string(doc.get("units", "km"), "units", _UNITS),
