@@ -317,4 +317,5 @@ def test_raster_not_covering_the_box_refused(tmp_path):
     # check (in pixel coordinates), not left to nodata or a crash.
     z = rough((144, 100))
     write_tif(tmp_path / "dem.tif", np.ascontiguousarray(z.T), Affine(0.0, D, -84.32, -D, 0.0, 36.55), "EPSG:4326")
-    one_line(tmp_path, base_doc(), r"bounds: the mission box \(with its margin\) covers x -84.3.* outside the raster")
+    one_line(tmp_path, base_doc(), r"bounds: the mission box \(with its margin: 2 % of the box and two cells of "
+             r"[0-9.]+ km, the grid spacing, terrain.resolution\) covers x -84.3.* outside the raster")

@@ -219,8 +219,9 @@ def _read_window(src: Any, frame: LocalFrame, target: tuple, unit_m: float, path
         cx, cy = _apply(src.transform, np.array([0, src.width, 0, src.width]), np.array([0, 0, src.height, src.height]))
         sb = (sx.min(), sy.min(), sx.max(), sy.max())
         rb = (cx.min(), cy.min(), cx.max(), cy.max())
-        raise fail("bounds", f"the mission box (with its margin) covers {_fmt(sb)} in the GeoTIFF's "
-                   f"CRS, outside the raster {str(path)!r}, which covers {_fmt(rb)}")
+        raise fail("bounds", f"the mission box (with its margin: 2 % of the box and two cells of "
+                   f"{res:.6g} {frame.units}, the grid spacing, terrain.resolution) covers {_fmt(sb)} "
+                   f"in the GeoTIFF's CRS, outside the raster {str(path)!r}, which covers {_fmt(rb)}")
     c0, r0 = max(0, math.floor(col.min()) - 2), max(0, math.floor(row.min()) - 2)
     c1 = min(src.width, math.ceil(col.max()) + 2)
     r1 = min(src.height, math.ceil(row.max()) + 2)
