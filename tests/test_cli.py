@@ -366,6 +366,10 @@ def test_killed_run_resumes_to_the_uninterrupted_result(tmp_path):
     for run in (full, cut):
         summary = json.loads((run / "summary.json").read_text())
         assert summary["machine"]["devices"] == ["cpu:0", "cpu:1"]
+    # the sweep's command, and the resume's flags that made the outputs (the export here)
+    assert "resumed_with" not in json.loads((full / "summary.json").read_text())
+    assert summary["resumed_with"].startswith("python -m uavjax.run --resume ")
+    assert summary["resumed_with"].endswith("--quiet --export waypoints --force")
     names = os.listdir(cut)
     assert "scenario1-ansga3-pps.waypoints" in names
     assert not [n for n in names if n.startswith(".tmp") or n.endswith(".tmp.npz") or n == "checkpoint.npz"]

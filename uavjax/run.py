@@ -345,6 +345,7 @@ def _main(argv: list[str]) -> int:
                              f"the run started (data fingerprint {fingerprint}, saved {saved.get('scenario_fingerprint')}); "
                              "start a new run")
         args.argv = saved["argv"]
+        args.resumed_with = argv  # the flags that made the outputs, recorded beside the sweep's
     try:
         return _run(args, scen, folder, formats, argv)
     except KeyboardInterrupt:
@@ -497,6 +498,8 @@ def _summary(args, label, scen, result, info, note, polish_report, t_wall) -> di
 
     return {
         "command": "python -m uavjax.run " + shlex.join(args.argv),  # pasteable into a shell
+        **({"resumed_with": "python -m uavjax.run " + shlex.join(args.resumed_with)}
+           if getattr(args, "resumed_with", None) else {}),
         "scenario": label,
         "constraint_model": scen.constraint_model,
         "feasible_means": ("certified by construction" if scen.constraint_model == "safe"
