@@ -351,3 +351,11 @@ def test_tolerance_follows_the_path_not_the_box():
     assert c.tolerance == pytest.approx(1e-6 * (300 + 50))
     assert not c.nofly_ok and float(c.nofly_margin) == pytest.approx(-20.0, abs=1e-3)
     assert not c.clearance_ok and not bool(c.certified)
+    # Each path its own tolerance: beside a path at 2.5e7 m (tolerance 25 m if shared), the
+    # same path is judged as alone.
+    high = p.copy()
+    high[1:-1, 2] = 2.5e7
+    both = problem.certify(np.stack([p, high]), sc)
+    assert not bool(both.nofly_ok[0]) and not bool(both.certified[0])
+    assert float(both.nofly_margin[0]) == pytest.approx(float(c.nofly_margin))
+    assert both.tolerance == pytest.approx(1e-6 * (2.5e7 + 50))  # the largest, reported

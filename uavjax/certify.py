@@ -18,7 +18,8 @@ the continuous polyline, not at samples:
 
 Everything is float64 NumPy (the terrain too), with one stated tolerance: a limit passes
 when it holds to within ``tolerance`` (lengths and clearance, in the map's unit) or 1e-3
-degrees (angles). ``tolerance = 1e-6 max(1, |z|_max + h_min)``, ``|z|_max`` the paths' largest altitude:
+degrees (angles). ``tolerance = 1e-6 max(1, |z|_max + h_min)``, ``|z|_max`` the path's own largest
+altitude (each path of a batch its own; ``Certificate.tolerance`` reports the largest):
 millimetres on a km map.
 """
 
@@ -316,7 +317,7 @@ def _grid_terrain(p: np.ndarray, terrain: GridTerrain, h_min: float) -> _Terrain
 
 
 def _analytic_terrain(p: np.ndarray, terrain: AnalyticTerrain, h_min: float, n0: int,
-                      tol: float) -> _Terrain:
+                      tol: np.ndarray) -> _Terrain:
     """Proven minimum clearance on the analytic map by curvature bounds and halving.
 
     Branch and bound: an interval is settled once its lower bound is within ``tol`` of the
@@ -353,7 +354,7 @@ def _analytic_terrain(p: np.ndarray, terrain: AnalyticTerrain, h_min: float, n0:
         launch = seg % S == 0
         req = np.where(launch, 0.0, h_min)
         lb = bound(seg, t0, t1, c0, c1)
-        done = lb - req >= best[seg // S] - tol
+        done = lb - req >= best[seg // S] - tol[seg // S]
         items.append((seg[done], np.where(c0 <= c1, t0, t1)[done], lb[done], launch[done]))
         seg, t0, t1, c0, c1, req = (v[~done] for v in (seg, t0, t1, c0, c1, req))
         tm = 0.5 * (t0 + t1)
@@ -371,7 +372,7 @@ def _analytic_terrain(p: np.ndarray, terrain: AnalyticTerrain, h_min: float, n0:
 # ------------------------------------------------------------------------------- the check
 
 
-def _nofly(p: np.ndarray, zones_xy: np.ndarray, zones_r: np.ndarray, tol: float):
+def _nofly(p: np.ndarray, zones_xy: np.ndarray, zones_r: np.ndarray, tol: np.ndarray):
     """Closest approach of each horizontal segment to each zone centre, minus the radius."""
     B = p.shape[0]
     if not zones_r.size:
@@ -409,13 +410,14 @@ def _polygon_limits(scenario) -> tuple:
     return tuple(tuple(map(tuple, r.tolist())) for r in unpack(np.asarray(scenario.poly_xy), np.asarray(scenario.poly_n)))
 
 
-def _scale(scenario: Scenario, p: np.ndarray) -> float:
-    """The height scale of the rounding tolerance: the largest altitude of the paths plus
+def _scale(scenario: Scenario, p: np.ndarray) -> np.ndarray:
+    """The height scale of each path's rounding tolerance, ``(B,)``: its largest altitude plus
     h_min (the magnitudes the float32 model rounds: where the ground is far from the path, the
     clearance is far from the limit). Not the box: a box with no floor (``lower z = -2.5e7``)
-    made the tolerance 25 m, and certified paths 20 m inside a zone."""
-    z = float(np.abs(p[..., 2]).max()) if p.size else 0.0
-    return max(1.0, z + abs(float(np.asarray(scenario.h_min))))
+    made the tolerance 25 m, and certified paths 20 m inside a zone; and not the batch's
+    largest: one high path in a batch loosened every other path's check."""
+    z = np.abs(p[..., 2]).max(axis=-1) if p.size else np.zeros(p.shape[0])
+    return np.maximum(1.0, z + abs(float(np.asarray(scenario.h_min))))
 
 
 def certify(paths: Any, scenario: Scenario, tolerance: float | None = None) -> Certificate:
@@ -431,9 +433,12 @@ def certify(paths: Any, scenario: Scenario, tolerance: float | None = None) -> C
     Not jittable (the work adapts to the paths); call it on results.
     """
     p64, batch = _as_paths(paths)
-    tol = TOLERANCE * _scale(scenario, p64) if tolerance is None else float(tolerance)
-    if not tol >= 0:
+    if tolerance is not None and not float(tolerance) >= 0:
         raise ValueError(f"certify: tolerance must be >= 0, got {tolerance}")
+    # each path's own (B,); the largest is the one reported
+    tol = (TOLERANCE * _scale(scenario, p64) if tolerance is None
+           else np.full(p64.shape[0], float(tolerance)))
+    tol_max = float(tol.max()) if tol.size else (TOLERANCE if tolerance is None else float(tolerance))
     sc = {k: float(np.asarray(getattr(scenario, k))) for k in
           ("h_min", "theta_max", "alpha_max", "l_min", "l_max")}
     zones_xy, zones_r = _live_zones(scenario)
@@ -449,7 +454,7 @@ def certify(paths: Any, scenario: Scenario, tolerance: float | None = None) -> C
         "zones": tuple((float(x), float(y), float(r))
                        for (x, y), r in zip(zones_xy, zones_r, strict=True)),
         "polygons": _polygon_limits(scenario),
-        "tolerance": tol, "units": scenario.units,
+        "tolerance": tol_max, "units": scenario.units,
     }
     return _certificate(batch, nofly, ter, _clearance_at(p64, ter), geo, tol, limits, method)
 
@@ -487,7 +492,7 @@ def _clearance_at(p64: np.ndarray, ter: _Terrain) -> np.ndarray:
 
 
 def _certificate(batch: tuple, nofly: tuple, ter: _Terrain, clearance_at: np.ndarray, geo: dict,
-                 tol: float, limits: dict, method: str) -> Certificate:
+                 tol: np.ndarray, limits: dict, method: str) -> Certificate:
     """The checks' results, each reshaped to the paths' batch shape."""
     nofly_margin, nofly_segment, nofly_zone, nofly_ok = nofly
     clearance_ok = ter.margin >= -tol
@@ -528,7 +533,7 @@ def _terrain(p64, scenario, h_min, tol):
     n0 = max(1, int(scenario.n_samples_safe))
     return (_analytic_terrain(p64, terrain, h_min, n0, tol),
             f"analytic: curvature bound per interval, halved until within the tolerance "
-            f"({tol:.3g} {scenario.units}) of the lowest point")
+            f"(at most {float(np.max(tol)):.3g} {scenario.units}) of the lowest point")
 
 
 def _geometry(p64, scenario, sc, l_max, tol) -> dict:
@@ -546,7 +551,7 @@ def _geometry(p64, scenario, sc, l_max, tol) -> dict:
     # so the turns at both its ends are unknown: a plane that flies it may leave in any
     # direction. Count them as the worst turn, 180 deg, so such a path is never certified.
     # "No extent" is within the length tolerance: below it the heading is rounding noise.
-    flat = hlen <= tol
+    flat = hlen <= tol[:, None]
     undefined = flat[:, :-1] | flat[:, 1:]
     turn = np.where(undefined, 180.0, turn)
     climb = np.degrees(np.arctan2(np.abs(d[..., 2]), hlen))
