@@ -184,3 +184,13 @@ def test_convergence_median_and_quartiles():
     plt.close(fig)
     with pytest.raises(ValueError, match="none of the keys"):
         plot.plot_convergence({"other": hv})
+
+
+def test_altitude_axes_say_what_z_is_above(sc3, path3):
+    """With origin.alt = 1600 m the side view showed 100-200 m where the exports say
+    1700-1800 m AMSL: the axis now names the datum."""
+    assert plot.altitude_label(sc3) == "altitude (km)"  # no origin: z is the altitude
+    sc = sc3.replace(origin=(36.0, -84.0, 1600.0))
+    fig = plot.plot_side(sc, path3)
+    assert fig.axes[0].get_ylabel() == "z, above the origin's 1600 m AMSL (km)"
+    plt.close(fig)

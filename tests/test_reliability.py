@@ -757,3 +757,8 @@ def test_small_input_slips_get_a_clear_answer(tmp_path):
     rc, _, err = main(str(tmp_path / "plain.toml"), *TINY, "--out", tmp_path / "q")
     assert_one_line(rc, err, "q.partial' is in the way: it is not a folder")
     assert (tmp_path / "q.partial").read_text() == "hi"
+
+
+def test_list_takes_nothing_else():
+    rc, _, err = main("--list", "scenario3")
+    assert_one_line(rc, err, "--list: takes nothing else, got scenario3")

@@ -54,6 +54,16 @@ def _u(scenario: Any) -> str:
     return getattr(scenario, "units", "km")
 
 
+def altitude_label(scenario: Any) -> str:
+    """The altitude axis: ``z`` is above the origin's datum, the exports' altitude is
+    ``origin.alt + z`` (metres); a plot read beside QGroundControl says which it shows."""
+    u = _u(scenario)
+    origin = getattr(scenario, "origin", None)
+    if origin is None or float(origin[2]) == 0.0:
+        return f"altitude ({u})"
+    return f"z, above the origin's {float(origin[2]):g} m AMSL ({u})"
+
+
 _CHUNK = 16384
 
 
@@ -272,7 +282,7 @@ def plot_side(scenario: Any, path: Any, ax: Any = None, title: str | None = None
     ax.axhline(float(np.asarray(scenario.upper)[2]), color="0.4", ls=":", lw=1,
                label=f"ceiling ({float(np.asarray(scenario.upper)[2]):g} {u})")
     ax.set_ylim(floor, max(float(np.asarray(scenario.upper)[2]), float(pr["z"].max())) * 1.05)
-    _along_path(ax, pr, f"altitude ({u})", title or f"{scenario.name}: side view", 3, u)
+    _along_path(ax, pr, altitude_label(scenario), title or f"{scenario.name}: side view", 3, u)
     return fig
 
 
@@ -364,7 +374,7 @@ def plot_3d(scenario: Any, path: Any = None, ax: Any = None, n: int = 80,
     ax.view_init(elev=32, azim=-125)
     ax.set_xlabel(f"x, east ({u})")
     ax.set_ylabel(f"y, north ({u})")
-    ax.set_zlabel(f"altitude ({u})")
+    ax.set_zlabel(altitude_label(scenario))
     ax.set_title(title or f"{scenario.name}: 3-D view" + (" (red: no-fly zones)" if len(rr) or rings else ""))
     ax.legend(loc="best", fontsize=8)
     return fig

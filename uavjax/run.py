@@ -268,6 +268,9 @@ def _plan(argv: list[str]) -> tuple[argparse.Namespace, RunFolder, dict | None]:
     the flags that apply to it."""
     args = build_parser().parse_args(argv)
     if args.list:
+        extra = [a for a in argv if a != "--list"]
+        if extra:  # "--list scenario3" lists everything: say the rest is not read
+            raise UsageError(f"--list: takes nothing else, got {_cut(' '.join(extra), 60)}")
         return args, None, None
     # An empty --out (an unset shell variable) must not fall back to the default folder.
     if args.out is not None and not args.out.strip():

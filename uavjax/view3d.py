@@ -21,7 +21,7 @@ from typing import Any
 import numpy as np
 
 from uavjax.geo import require
-from uavjax.plot import profile, terrain_grid
+from uavjax.plot import altitude_label, profile, terrain_grid
 
 __all__ = ["figure", "write_html"]
 
@@ -164,7 +164,7 @@ def figure(scenario: Any, path: Any, objectives: Any = None, chosen: int | None 
         title=title,
         height=820, autosize=True, margin={"l": 10, "r": 10, "t": 60, "b": 40},
         scene={"xaxis_title": f"x east ({u})", "yaxis_title": f"y north ({u})",
-               "zaxis_title": f"z ({u})", "aspectmode": "manual",
+               "zaxis_title": altitude_label(scenario), "aspectmode": "manual",
                "aspectratio": {"x": 1.0, "y": float(span[1] / span[0]), "z": 0.35}},
         legend={"x": 0.0, "y": 1.0},
     )
