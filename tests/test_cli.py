@@ -416,3 +416,21 @@ def test_not_certified_median_run_names_the_runs_that_are(monkeypatch, capsys):
             "feasible": np.array([False, False, False])}
     cli._choose(args, None, info, None)
     assert len(capsys.readouterr().out.splitlines()) == 1  # none certified: no second line
+
+
+def test_fronts_mark_no_knee_for_a_run_with_no_feasible_member(tmp_path, monkeypatch):
+    """fronts.png drew a knee star on runs that never became feasible."""
+    import types
+
+    from uavjax import plot
+    from uavjax import run as cli
+
+    seen = {}
+    monkeypatch.setattr(plot, "plot_front", lambda *a, **k: seen.update(k) or plot.plt.figure())
+    monkeypatch.setattr(plot, "save", lambda fig, path: plot.plt.close(fig))
+    result = types.SimpleNamespace(objectives=np.ones((2, 4, 2)), cv=np.array([[0.0] * 4, [1.0] * 4]),
+                                   history={})
+    info = {"median_run": 0, "certified_knee_index": np.array([-1, -1]), "knee_index": np.array([2, 3]),
+            "feasible": np.array([True, False]), "front_mask": np.ones((2, 4), bool)}
+    cli._plots(str(tmp_path), scenarios.get("scenario1"), result, info, None)
+    np.testing.assert_array_equal(seen["knee_index"], [2, -1])

@@ -220,6 +220,10 @@ def test_missing_and_unreadable_files(tmp_path):
     path = _write(tmp_path, GRID_BASE)  # g.npz was never written
     with pytest.raises(ScenarioError, match=r"terrain\.file: elevation file not found: .*g\.npz"):
         scenarios.load(path)
+    (tmp_path / "g.npz").mkdir()  # something there, but no file: said so, not "not found"
+    with pytest.raises(ScenarioError, match=r"terrain\.file: elevation file is a folder, not a file: .*g\.npz"):
+        scenarios.load(path)
+    (tmp_path / "g.npz").rmdir()
     (tmp_path / "g.npz").write_text("not a zip")
     with pytest.raises(ScenarioError, match=r"terrain\.file: cannot read"):
         scenarios.load(path)

@@ -101,4 +101,5 @@ def test_the_page_of_an_uncertified_path_says_so():
     title = view3d.figure(sc1, good, n=8).layout.title.text
     assert "NOT CERTIFIED" not in title and title.endswith("planned path")
     title = view3d.figure(sc1, low, n=8).layout.title.text
-    assert title.startswith("<span style='color:") and "<b>NOT CERTIFIED</b>: terrain: clearance short" in title
+    assert title.startswith("<span style='color:") and "<b>NOT CERTIFIED</b><br>terrain: clearance short" in title
+    assert all(len(line) <= 110 for line in title.split("<br>")[1:-1])  # one line each: no wrap

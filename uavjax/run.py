@@ -91,9 +91,9 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("scenario", nargs="?", help="built-in name (scenario1|2|3) or a .toml file")
     p.add_argument("--list", action="store_true", help="list scenarios and algorithms, then exit")
     p.add_argument("--algorithm", default="ansga3-pps")
-    p.add_argument("--runs", type=_int, default=30)
-    p.add_argument("--generations", type=_int, default=500)
-    p.add_argument("--pop-size", type=_int, default=100)
+    p.add_argument("--runs", type=_int, default=30, help="independent runs (default 30)")
+    p.add_argument("--generations", type=_int, default=500, help="per run (default 500)")
+    p.add_argument("--pop-size", type=_int, default=100, help="population (default 100)")
     p.add_argument("--seed", type=_int, default=0, help="0..4294967295")
     p.add_argument("--out", default=None, help="output folder (default results/runs/<scenario>-<algorithm>-<seed>/); "
                    "replaced only by a complete run, and only if it is empty or a uavjax run folder")
@@ -596,6 +596,7 @@ def _plots(out, scen, result, info, chosen) -> None:
         plot.save(plot.plot_3d(scen, chosen), os.path.join(out, "knee_3d.png"))
     m = info["median_run"]
     knee = np.where(info["certified_knee_index"] >= 0, info["certified_knee_index"], info["knee_index"])
+    knee = np.where(np.asarray(info["feasible"], bool), knee, -1)  # a run with no feasible member has no knee
     plot.save(plot.plot_front(result.objectives, np.asarray(result.cv) <= 0, knee_index=knee,
                               front=info["front_mask"], units=scen.units),
               os.path.join(out, "fronts.png"))

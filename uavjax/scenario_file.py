@@ -159,6 +159,13 @@ class _File:
         return value
 
 
+def _missing(file: Path) -> str:
+    """Why ``file`` is not a file to read: absent, or something else there (a folder, a FIFO)."""
+    if not file.exists():
+        return "not found"
+    return "is a folder, not a file" if file.is_dir() else "is not a regular file"
+
+
 def _nonempty(f: _File, name: str) -> str:
     """A scenario's name titles its plots and files: blank, they would have none."""
     if not name.strip():
@@ -198,7 +205,7 @@ def _read_grid_arrays(f: _File, t: dict, base: Path, units: str, fmt: str):
     else:
         file = base.parent / name
     if not file.is_file():
-        raise f.fail("terrain.file", f"elevation file not found: {_qpath(file)}")
+        raise f.fail("terrain.file", f"elevation file {_missing(file)}: {_qpath(file)}")
     try:
         with np.load(file, allow_pickle=False) as npz:
             data = {k: np.asarray(npz[k]) for k in npz.files}
@@ -333,7 +340,7 @@ class _GeoInput:
         name = self.f.string(te["file"], "terrain.file")
         file = self.path.parent / name
         if not file.is_file():
-            raise self.f.fail("terrain.file", f"elevation file not found: {str(file)!r}")
+            raise self.f.fail("terrain.file", f"elevation file {_missing(file)}: {str(file)!r}")
         nodata = te.get("nodata", "error")
         if nodata != "error":
             nodata = self.f.number(nodata, "terrain.nodata")
@@ -351,7 +358,7 @@ class _GeoInput:
         fr = self._frame("zones_file")
         file = self.path.parent / self.zones_file
         if not file.is_file():
-            raise self.f.fail("zones_file", f"file not found: {str(file)!r}")
+            raise self.f.fail("zones_file", f"file {_missing(file)}: {str(file)!r}")
         from uavjax.geo.zones import load_zones
 
         self.zoneset = self._guard(load_zones, file, fr, self.f.fail)

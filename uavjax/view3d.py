@@ -101,15 +101,19 @@ def _zones(go: Any, scenario: Any, z0: float, z1: float) -> list:
     return out
 
 
-def _not_certified(scenario: Any, path: np.ndarray) -> str:
-    """Why ``path`` fails :func:`uavjax.problem.certify` (its reasons), or "" if it passes."""
+def _not_certified(scenario: Any, path: np.ndarray) -> list[str]:
+    """Why ``path`` fails :func:`uavjax.problem.certify` (its first reasons), or ``[]``."""
     from uavjax.problem import certify  # the user's side sits above the model
 
     cert = certify(np.asarray(path, np.float32), scenario)
     if bool(np.all(cert.certified)):
-        return ""
-    reasons = cert.reasons()
-    return "; ".join(reasons[:2]) if reasons else "certify rejects it"
+        return []
+    return cert.reasons()[:3] or ["certify rejects it"]
+
+
+def _cut_line(text: str, n: int = 110) -> str:
+    """One title line: plotly does not wrap titles, so a long reason ran off the page."""
+    return text if len(text) <= n else text[: n - 3] + "..."
 
 
 def figure(scenario: Any, path: Any, objectives: Any = None, chosen: int | None = None,
@@ -157,12 +161,14 @@ def figure(scenario: Any, path: Any, objectives: Any = None, chosen: int | None 
                   annotation_text=f"h_min = {h_min:g} {u}")
     span = np.asarray(scenario.upper, float)[:2] - np.asarray(scenario.lower, float)[:2]
     title = title or f"{getattr(scenario, 'name', 'mission')}: planned path"
-    warning = _not_certified(scenario, p)
-    if warning:  # a --force'd path: the page says so first, as every exported file does
-        title = f"<span style='color:{_ZONE}'><b>NOT CERTIFIED</b>: {html_escape(warning)}</span><br>{title}"
+    reasons = _not_certified(scenario, p)
+    if reasons:  # a --force'd path: the page says so first, as every exported file does
+        lines = "".join(f"<br>{html_escape(_cut_line(r))}" for r in reasons)
+        title = f"<span style='color:{_ZONE}'><b>NOT CERTIFIED</b>{lines}</span><br>{title}"
     fig.update_layout(
         title=title,
-        height=820, autosize=True, margin={"l": 10, "r": 10, "t": 60, "b": 40},
+        height=820, autosize=True, margin={"l": 10, "r": 10, "t": 60 + 22 * (len(reasons) + 1 if reasons else 0),
+                                           "b": 40},
         scene={"xaxis_title": f"x east ({u})", "yaxis_title": f"y north ({u})",
                "zaxis_title": altitude_label(scenario), "aspectmode": "manual",
                "aspectratio": {"x": 1.0, "y": float(span[1] / span[0]), "z": 0.35}},
