@@ -6,6 +6,7 @@ from __future__ import annotations
 import copy
 import json
 import math
+import os
 from pathlib import Path
 
 import jax
@@ -318,3 +319,35 @@ def test_jacksboro_is_feasible_and_certified(jacksboro):
     line = np.linspace(np.asarray(sc.start), np.asarray(sc.end), sc.n_waypoints)
     c = problem.certify(line, sc)
     assert not c.nofly_ok and not c.clearance_ok
+
+
+def test_an_approximately_placed_map_says_so_in_every_export(jacksboro, tmp_path, capsys):
+    """examples/jacksboro.toml's grid is in matplotlib's 111200 m-per-degree frame, not the
+    exporters' transverse Mercator: its exports land up to 186 m off. [origin].approximate
+    (and format = "matplotlib" with an origin) make every exported file and the CLI say so."""
+    import argparse
+    import types
+
+    from uavjax import export as E
+    from uavjax import run as cli
+    from uavjax.scenario_file import MATPLOTLIB_PLACEMENT
+
+    assert MATPLOTLIB_PLACEMENT in jacksboro.placement_warning
+    files = E.export(ROUTE, jacksboro, tmp_path / "out", formats=("geojson", "plan", "waypoints"))
+    doc = json.loads((tmp_path / "out" / "path.geojson").read_text())
+    assert "placed on the Earth only approximately" in json.dumps(doc)
+    assert "placed on the Earth only approximately" in (tmp_path / "out" / "path.plan").read_text()
+    assert any(f.endswith(".waypoints.warning.txt") for f in files)
+    folder = types.SimpleNamespace(partial=str(tmp_path / "cli"), out=str(tmp_path / "cli"))
+    os.makedirs(folder.partial)
+    cli._export(argparse.Namespace(force=False, algorithm="a"), jacksboro, folder, "j", ROUTE, ["plan"], True)
+    err = capsys.readouterr().err.strip()
+    assert err.startswith("WARNING: the local frame is placed on the Earth only approximately")
+    assert err.endswith("do not fly these files")
+    # an exact placement has none; an empty reason is refused
+    sc1 = scenarios.get("scenario1").replace(origin=(36.0, -84.0, 0.0))
+    assert sc1.placement_warning == ""
+    text = JACKSBORO.read_text().replace(
+        'approximate = "matplotlib\'s conversion of degrees, 111200 m per degree"', 'approximate = " "')
+    with pytest.raises(ScenarioError, match="origin.approximate: must say why"):
+        scenarios.load(_write(tmp_path, text, "jb.toml"))

@@ -116,11 +116,12 @@ def _atomic_write(filename: str | os.PathLike, text: str) -> None:
 
 
 def _origin_of(scenario: Any, origin: Sequence[float] | None) -> tuple[tuple[float, ...], str | None]:
-    """The origin to use and, when it is the placeholder, the warning to attach."""
+    """The origin to use and, when it is the placeholder or the scenario is placed only
+    approximately on the Earth, the warning to attach."""
     if origin is not None:
         return tuple(float(v) for v in origin), None
     if getattr(scenario, "origin", None) is not None:
-        return tuple(float(v) for v in scenario.origin), None
+        return tuple(float(v) for v in scenario.origin), (getattr(scenario, "placement_warning", "") or None)
     return DEFAULT_ORIGIN, (
         f"scenario {getattr(scenario, 'name', '?')!r} has no geographic origin; positions are "
         f"relative to the placeholder origin (lat, lon, alt) = {DEFAULT_ORIGIN} and do not "

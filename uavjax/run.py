@@ -563,9 +563,9 @@ def _export(args, scen, folder: RunFolder, label: str, chosen, formats: list[str
         raise UsageError(f"--export: {e}") from None
     names = [os.path.join(folder.out, os.path.basename(f)) for f in files]
     print("  exported: " + ", ".join(names))
-    _, placeholder = uav_export._origin_of(scen, None)
-    if placeholder:  # the files say so, but QGroundControl and Mission Planner do not show it
-        print("  WARNING: " + placeholder.replace("this file", "these files"), file=sys.stderr)
+    _, placement = uav_export._origin_of(scen, None)
+    if placement:  # the files say so, but QGroundControl and Mission Planner do not show it
+        print("  WARNING: " + placement.replace("this file", "these files"), file=sys.stderr)
     return names
 
 

@@ -42,7 +42,7 @@ _UNITS = ("km", "m")
 _KEYS = {
     "": {"name", "constraint_model", "literal_g3", "units", "origin", "path", "bounds",
          "limits", "terrain", "zones", "crs", "zones_file"},
-    "origin": {"lat", "lon", "alt"},
+    "origin": {"lat", "lon", "alt", "approximate"},
     "path": {"start", "end", "n_waypoints", "n_samples", "n_samples_safe"},
     "bounds": {"lower", "upper"},
     "limits": {"h_min", "theta_max_deg", "alpha_max_deg", "l_min", "l_max"},
@@ -229,6 +229,12 @@ def _read_grid_arrays(f: _File, t: dict, base: Path, units: str, fmt: str):
     return _matplotlib_dem(f, need, units)
 
 
+def _grid_format(doc: dict) -> str | None:
+    """The ``terrain.format`` of a grid terrain (checked by then), else ``None``."""
+    t = doc.get("terrain")
+    return t.get("format", "xyz") if isinstance(t, dict) and t.get("type") == "grid" else None
+
+
 def _read_grid(f: _File, t: dict, base: Path, units: str, alt_m: float = 0.0) -> GridTerrain:
     """A gridded terrain from an .npz file (path relative to the scenario file), checked as
     the model will hold it: in float32, after scaling. An ``"xyz"`` file's z is already the
@@ -391,7 +397,25 @@ def _read_header(f: _File, doc: dict, p: Path) -> dict:
         out["origin"] = (f.number(o["lat"], "origin.lat", lo=-lim, hi=lim),
                          f.number(o["lon"], "origin.lon", lo=-180, hi=180),
                          f.number(o.get("alt", 0.0), "origin.alt"))
+        if "approximate" in o:
+            why = f.string(o["approximate"], "origin.approximate")
+            if not why.strip():
+                raise f.fail("origin.approximate", "must say why the placement is approximate, got an empty string")
+            out["placement_warning"] = placement_warning(why)
     return out
+
+
+#: How matplotlib's hill-shading example turns its DEM's degrees into metres; the reason a
+#: grid read with ``format = "matplotlib"`` is placed only approximately.
+MATPLOTLIB_PLACEMENT = "matplotlib's conversion of degrees, 111200 m per degree"
+
+
+def placement_warning(why: str) -> str:
+    """The warning every export of an approximately placed scenario carries."""
+    return (f"the local frame is placed on the Earth only approximately ({why}), not in the "
+            "transverse Mercator frame the exporters convert with: exported latitudes and "
+            "longitudes are off by up to hundreds of metres on a map tens of km wide; do not fly "
+            "this file")
 
 
 def _read_path_and_box(f: _File, doc: dict) -> dict:
@@ -562,6 +586,8 @@ def load(path: Any) -> Scenario:
     s["origin"] = geo.origin
     _check_latitude_reach(f, s)
     ter = _read_terrain(f, doc, p, s["units"], geo, s["lower"], s["upper"])
+    if s["origin"] is not None and _grid_format(doc) == "matplotlib":
+        s.setdefault("placement_warning", placement_warning(MATPLOTLIB_PLACEMENT))
     zones = zones + geo.zone_circles()
     _check_endpoints(f, s, zones, ter)
     geo.check_points(s["start"], s["end"])

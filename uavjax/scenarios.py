@@ -69,7 +69,9 @@ class Scenario:
       name; n_waypoints ``N_w`` (start and end included); n_samples ``N_m`` (paper model,
       per segment); constraint_model ``"paper"`` or ``"safe"``; literal_g3 (Formula 9 as
       printed); n_samples_safe (terrain samples per segment in the safe model); origin
-      ``(lat_deg, lon_deg, alt)`` of the local ``(0, 0, 0)`` or ``None``; units of x, y, z.
+      ``(lat_deg, lon_deg, alt)`` of the local ``(0, 0, 0)`` or ``None``; units of x, y, z;
+      placement_warning: why the local frame is only approximately where ``origin`` puts it
+      on the Earth ("" when it is exact): every export then carries it.
 
     Equality is identity (``eq=False``: the fields are arrays); compare with :func:`equal`.
     """
@@ -94,6 +96,7 @@ class Scenario:
     n_samples_safe: int = _static(20)
     origin: tuple | None = _static(None)
     units: str = _static("km")
+    placement_warning: str = _static("")
     # Polygon no-fly zones (uavjax.polygons): vertices (P, V, 2) padded with each ring's
     # vertex 0, vertex counts (P,), depth scales (P,). Data leaves; none by default.
     poly_xy: Any = dataclasses.field(default_factory=lambda: np.zeros((0, 8, 2), np.float32))
@@ -178,6 +181,7 @@ def make(
     origin: tuple | None = None,
     units: str = "km",
     polygons: Any = (),
+    placement_warning: str = "",
 ) -> Scenario:
     """Build a :class:`Scenario` from plain numbers (angles in DEGREES, zones as
     ``[(x, y, r), ...]``, polygon zones as counter-clockwise rings ``[(n_i, 2), ...]``).
@@ -206,6 +210,7 @@ def make(
         n_samples_safe=int(n_samples_safe),
         origin=None if origin is None else tuple(origin),
         units=str(units),
+        placement_warning=str(placement_warning),
         **_poly_fields(polygons),
     )
 
