@@ -111,3 +111,17 @@ def test_rounded_peaks_stay_above_the_given_peaks():
     assert exact.h.shape == (2,)
     sc3 = scenarios.get("scenario3")
     assert not np.any(np.asarray(sc3.terrain.L1) == np.float32(terrain.FLAT_L))
+
+
+def test_a_lifted_map_is_not_written_back_without_its_lift():
+    """mapgen.to_toml writes a Scenario's peaks; the lift peak (L = 1e30) cannot be written
+    (files hold magnitudes up to 1e9), and without it the written map would be lower."""
+    import pytest
+
+    from uavjax import mapgen
+
+    t = terrain.analytic([300.0], [4_001_500.13], [1_500.0], [400.0], [400.0])
+    sc = scenarios.get("scenario1").replace(terrain=t)
+    with pytest.raises(ValueError, match="holds a lift for peak centres float32 moved"):
+        mapgen.to_toml(sc)
+    assert "peaks = [" in mapgen.to_toml(scenarios.get("scenario1"))
