@@ -370,3 +370,15 @@ def test_a_circle_zone_holds_its_ground_circle_far_from_the_meridian(tmp_path, w
                                           direction="INVERSE")
     _, _, d = pyproj.Geod(ellps="WGS84").inv(np.full(a.size, centre[0]), np.full(a.size, centre[1]), lon, lat)
     assert d.min() >= 20000.0 and d.max() < 20000.0 * 1.001, (d.min(), d.max())
+
+
+def test_a_point_outside_the_box_under_crs_says_the_numbers_are_local(tmp_path):
+    """path.end written lat-first gave "x = 538.701 is outside the bounds [-13.9, 13.9]":
+    numbers that appear nowhere in the file."""
+    doc = lonlat_doc([-84.25, 36.60, 0.5], [36.47, -84.35, 0.6], [-84.4, 36.45, 0.0], [-84.1, 36.7, 3.0])
+    p = tmp_path / "swapped.toml"
+    p.write_text(dumps(doc))
+    with pytest.raises(scenarios.ScenarioError) as e:
+        scenarios.load(p)
+    msg = str(e.value)
+    assert "path.end: x = " in msg and "converted from the crs 'EPSG:4326'" in msg and "\n" not in msg

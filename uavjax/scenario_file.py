@@ -515,15 +515,20 @@ def _read_zones(f: _File, doc: dict) -> list[tuple[float, float, float]]:
     return zones
 
 
-def _check_endpoints(f: _File, s: dict, zones: list, ter: Any) -> None:
+def _check_endpoints(f: _File, s: dict, zones: list, ter: Any, crs: str | None = None) -> None:
     """Start and end: inside the box, outside every zone, far enough apart; the start above
-    the ground (the launch point is exempt from h_min), the end at least h_min above it."""
+    the ground (the launch point is exempt from h_min), the end at least h_min above it.
+    Under a ``crs`` the numbers are the local frame's, which the file never shows: said so."""
     lower, upper = s["lower"], s["upper"]
+    frame = (f" (local frame x east, y north in {s['units']}, converted from the crs {crs!r}; "
+             "is the point written [lon, lat] or [easting, northing] as the crs orders it?)"
+             if crs is not None else "")
     for key in ("start", "end"):
         pt = s[key]
         for i, ax in enumerate("xyz"):
             if not lower[i] <= pt[i] <= upper[i]:
-                raise f.fail(f"path.{key}", f"{ax} = {pt[i]:g} is outside the bounds [{lower[i]:g}, {upper[i]:g}]")
+                raise f.fail(f"path.{key}", f"{ax} = {pt[i]:g} is outside the bounds "
+                                            f"[{lower[i]:g}, {upper[i]:g}]{frame if i < 2 else ''}")
         for i, (zx, zy, zr) in enumerate(zones):
             dist = math.hypot(pt[0] - zx, pt[1] - zy)
             if dist < zr:
@@ -589,7 +594,7 @@ def load(path: Any) -> Scenario:
     if s["origin"] is not None and _grid_format(doc) == "matplotlib":
         s.setdefault("placement_warning", placement_warning(MATPLOTLIB_PLACEMENT))
     zones = zones + geo.zone_circles()
-    _check_endpoints(f, s, zones, ter)
+    _check_endpoints(f, s, zones, ter, geo.crs)
     geo.check_points(s["start"], s["end"])
     # The safe model bounds every leg by l_max: N_w - 1 legs must be able to span the trip.
     span = math.dist(s["start"], s["end"])
