@@ -382,3 +382,23 @@ def test_a_point_outside_the_box_under_crs_says_the_numbers_are_local(tmp_path):
         scenarios.load(p)
     msg = str(e.value)
     assert "path.end: x = " in msg and "converted from the crs 'EPSG:4326'" in msg and "\n" not in msg
+
+
+def test_exported_zones_keep_their_names(tmp_path):
+    """The GeoJSON export called every zone "no-fly zone i" / "no-fly polygon i", so an
+    operator could not tell which fence was which restricted area."""
+    ring = [[-84.30, 36.55], [-84.28, 36.55], [-84.28, 36.57], [-84.30, 36.57], [-84.30, 36.55]]
+    fc = {"type": "FeatureCollection", "features": [
+        {"type": "Feature", "properties": {"name": "R-4009 quarry"}, "geometry": {"type": "Polygon", "coordinates": [ring]}},
+        {"type": "Feature", "properties": {"radius_m": 300.0}, "geometry": {"type": "Point", "coordinates": [-84.2, 36.5]}}]}
+    (tmp_path / "z.geojson").write_text(json.dumps(fc))
+    doc = lonlat_doc([-84.25, 36.60, 0.5], [-84.35, 36.47, 0.6], [-84.4, 36.45, 0.0], [-84.1, 36.7, 3.0],
+                     zones_file="z.geojson", zones=[{"x": -84.15, "y": 36.65, "r": 0.4, "name": "stadium"}])
+    p = tmp_path / "named.toml"
+    p.write_text(dumps(doc))
+    sc = scenarios.load(p)
+    assert sc.zone_names == ("stadium", "") and sc.polygon_names == ("R-4009 quarry",)
+    path = np.linspace(np.asarray(sc.start, float), np.asarray(sc.end, float), 12)
+    E.export(path, sc, tmp_path / "out", formats=("geojson",), force=True)
+    feats = json.loads((tmp_path / "out" / "path.geojson").read_text())["features"]
+    assert [f["properties"]["name"] for f in feats[1:]] == ["stadium", "no-fly zone 1", "R-4009 quarry"]

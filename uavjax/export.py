@@ -267,15 +267,21 @@ def _geojson_zones(scenario: Any, org, circle_vertices: int) -> list[dict]:
         ring = _circle_ring(cx, cy, ri, circle_vertices)
         clat, clon, _ = local_to_geodetic([cx, cy, 0.0], org, scenario.units)
         out.append(_polygon_feature(_zone_parts(ring, org, scenario.units), {
-            "name": f"no-fly zone {i}",
+            "name": _name(getattr(scenario, "zone_names", ()), i, "no-fly zone"),
             "kind": "no-fly zone",
             "center": [float(clon), float(clat)],
             "radius_m": float(ri * k),
         }))
     for i, ring in enumerate(_polygons(scenario)):
-        out.append(_polygon_feature(_zone_parts(ring, org, scenario.units),
-                                    {"name": f"no-fly polygon {i}", "kind": "no-fly zone"}))
+        out.append(_polygon_feature(_zone_parts(ring, org, scenario.units), {
+            "name": _name(getattr(scenario, "polygon_names", ()), i, "no-fly polygon"),
+            "kind": "no-fly zone"}))
     return out
+
+
+def _name(names: tuple, i: int, fallback: str) -> str:
+    """Zone ``i``'s name from the scenario's files, else ``"<fallback> <i>"``."""
+    return names[i] if i < len(names) and names[i] else f"{fallback} {i}"
 
 
 def _plan_items(lat, lon, alt, acceptance_radius: float) -> list[dict]:

@@ -50,7 +50,7 @@ _KEYS = {
     "terrain.grid": {"type", "file", "format", "xy_scale", "z_scale"},
     "terrain.geotiff": {"type", "file", "nodata", "resolution"},
     "peak": {"h", "o1", "o2", "L1", "L2"},
-    "zone": {"x", "y", "r"},
+    "zone": {"x", "y", "r", "name"},
 }
 _REQUIRED = {
     "": {"path", "bounds", "limits", "terrain"},
@@ -515,6 +515,21 @@ def _read_zones(f: _File, doc: dict) -> list[tuple[float, float, float]]:
     return zones
 
 
+def _zone_names(f: _File, doc: dict, geo: _GeoInput) -> dict:
+    """What the exports call the zones: a ``[[zones]]``'s ``name``, then the zones file's
+    features' names; "" for a zone without one (numbered in the exports), and no names at
+    all for a file that gives none, so that it stays equal to the same map built in code."""
+    names = []
+    for i, z in enumerate(doc.get("zones", [])):
+        name = z.get("name", "") if isinstance(z, dict) else ""
+        names.append(f.string(name, f"zones[{i}].name"))
+    zs = geo.zoneset
+    circles = tuple(names) + tuple(zs.circle_names if zs is not None else ())
+    polygons = tuple(zs.polygon_names if zs is not None else ())
+    return {"zone_names": circles if any(circles) else (),
+            "polygon_names": polygons if any(polygons) else ()}
+
+
 def _check_endpoints(f: _File, s: dict, zones: list, ter: Any, crs: str | None = None) -> None:
     """Start and end: inside the box, outside every zone, far enough apart; the start above
     the ground (the launch point is exempt from h_min), the end at least h_min above it.
@@ -601,4 +616,4 @@ def load(path: Any) -> Scenario:
     if s["constraint_model"] == "safe" and (s["n_waypoints"] - 1) * s["l_max"] < span:
         raise f.fail("limits.l_max", f"{s['n_waypoints'] - 1} legs of at most {s['l_max']:g} cannot span the {span:.6g} from start to end (raise l_max or path.n_waypoints)")
     polygons = geo.zoneset.polygons if geo.zoneset is not None else ()
-    return make(terrain=ter, zones=zones, polygons=polygons, **s)
+    return make(terrain=ter, zones=zones, polygons=polygons, **s, **_zone_names(f, doc, geo))

@@ -71,7 +71,9 @@ class Scenario:
       printed); n_samples_safe (terrain samples per segment in the safe model); origin
       ``(lat_deg, lon_deg, alt)`` of the local ``(0, 0, 0)`` or ``None``; units of x, y, z;
       placement_warning: why the local frame is only approximately where ``origin`` puts it
-      on the Earth ("" when it is exact): every export then carries it.
+      on the Earth ("" when it is exact): every export then carries it; zone_names,
+      polygon_names: what the exports call each zone (the files' names; fewer names than
+      zones: the rest are numbered).
 
     Equality is identity (``eq=False``: the fields are arrays); compare with :func:`equal`.
     """
@@ -97,6 +99,8 @@ class Scenario:
     origin: tuple | None = _static(None)
     units: str = _static("km")
     placement_warning: str = _static("")
+    zone_names: tuple = _static(())
+    polygon_names: tuple = _static(())
     # Polygon no-fly zones (uavjax.polygons): vertices (P, V, 2) padded with each ring's
     # vertex 0, vertex counts (P,), depth scales (P,). Data leaves; none by default.
     poly_xy: Any = dataclasses.field(default_factory=lambda: np.zeros((0, 8, 2), np.float32))
@@ -182,6 +186,8 @@ def make(
     units: str = "km",
     polygons: Any = (),
     placement_warning: str = "",
+    zone_names: Any = (),
+    polygon_names: Any = (),
 ) -> Scenario:
     """Build a :class:`Scenario` from plain numbers (angles in DEGREES, zones as
     ``[(x, y, r), ...]``, polygon zones as counter-clockwise rings ``[(n_i, 2), ...]``).
@@ -211,6 +217,8 @@ def make(
         origin=None if origin is None else tuple(origin),
         units=str(units),
         placement_warning=str(placement_warning),
+        zone_names=tuple(str(n) for n in zone_names),
+        polygon_names=tuple(str(n) for n in polygon_names),
         **_poly_fields(polygons),
     )
 

@@ -48,8 +48,12 @@ class ZoneSet:
     ``(n, 2)`` float64 arrays, counter-clockwise, not closed), local frame, scenario units;
     ``names`` of the polygons (the feature's ``name`` property or ``feature <i>``)."""
 
-    def __init__(self, circles: list, polygons: list, names: list) -> None:
+    def __init__(self, circles: list, polygons: list, names: list, circle_names: list | None = None,
+                 polygon_names: list | None = None) -> None:
         self.circles, self.polygons, self.names = circles, polygons, names
+        # what the exports call them: the feature's name property ("" without one)
+        self.circle_names = list(circle_names) if circle_names is not None else [""] * len(circles)
+        self.polygon_names = list(polygon_names) if polygon_names is not None else [""] * len(polygons)
 
 
 #: Largest distance (metres) between a zone's true edge and the ring the model is given. 0.5 m
@@ -218,7 +222,7 @@ def load_zones(path: Any, frame: LocalFrame, fail: Callable[[str, str], Exceptio
     src_crs = _source_crs(doc, path, fail)
     feats = _features(doc, path, fail)
     geographic = bool(src_crs.is_geographic)
-    circles, polys, names = [], [], []
+    circles, polys, names, circle_names, polygon_names = [], [], [], [], []
     for i, ft in enumerate(feats):
         if not isinstance(ft, dict):
             raise fail("zones_file", f"zones_file {str(path)!r} feature {i}: not a GeoJSON Feature object, got {_quote(ft)}")
@@ -227,6 +231,7 @@ def load_zones(path: Any, frame: LocalFrame, fail: Callable[[str, str], Exceptio
         if not isinstance(props, dict):
             raise fail("zones_file", f"zones_file {str(path)!r} feature {i}: properties must be an object or null, got {_quote(props)}")
         label = f"feature {i}" + (f" ({_quote(props['name'])})" if "name" in props else "")
+        shown = props["name"] if isinstance(props.get("name"), str) and props["name"].strip() else ""
         where = f"zones_file {str(path)!r} {label}"
         if ft.get("geometry") is None:
             raise fail("zones_file", f"{where}: no geometry (null or missing)")
@@ -258,6 +263,7 @@ def load_zones(path: Any, frame: LocalFrame, fail: Callable[[str, str], Exceptio
             x, y = project([geom.x], [geom.y])  # metres of the frame
             circles.append((float(x[0]) / frame.scale, float(y[0]) / frame.scale,
                             covering_radius(float(x[0]), float(r)) / frame.scale))
+            circle_names.append(shown)
             continue
         if geom.geom_type not in ("Polygon", "MultiPolygon"):
             raise fail("zones_file", f"{where}: geometry {geom.geom_type} is not a zone (Point with radius_m, Polygon or MultiPolygon)")
@@ -275,4 +281,5 @@ def load_zones(path: Any, frame: LocalFrame, fail: Callable[[str, str], Exceptio
                                          f"{explain_validity(Polygon(local))}")
             polys.append(_ring_ccw(_grown(local, ZONE_GROWTH_M / frame.scale)))
             names.append(label + (f" part {k}" if len(parts) > 1 else ""))
-    return ZoneSet(circles, polys, names)
+            polygon_names.append(shown + (f" part {k}" if shown and len(parts) > 1 else ""))
+    return ZoneSet(circles, polys, names, circle_names, polygon_names)
