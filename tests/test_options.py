@@ -39,6 +39,7 @@ CASES = [
     ("ansga3-pps", UAV, dict(z_margin=-1e-3), "option z_margin: must be a number >= 0"),
     ("ansga3-pps-de", UAV, dict(F=-1), "option F: must be a number >= 0, got -1"),
     ("ms-pm", UAV, dict(lam=2.0), "option lam: must be a number in [0, 1], got 2.0"),
+    ("ms-pm", UAV, dict(eta_c=15.0), "option eta_c: applies to CMOEA-MS's SBX + PM, not to ms-pm's"),
     ("pps", GENERIC, dict(CR=2), "option CR: must be a number in [0, 1], got 2"),
     ("pps", GENERIC, dict(nr=0), "option nr: must be an integer >= 1, got 0"),
     ("pps", GENERIC, dict(T=2.5), "option T: must be an integer >= 2 or None, got 2.5"),

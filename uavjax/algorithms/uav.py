@@ -35,6 +35,7 @@ from uavjax import paths as uav_paths
 from uavjax import problem as uav_problem
 from uavjax.algorithms import uav_variation as uv
 from uavjax.engine import constraints, ga, operators, sorting
+from uavjax.engine import options as opts
 from uavjax.engine.cmoea_ms import make_cmoea_ms
 from uavjax.engine.core import Algorithm, Problem
 from uavjax.scenarios import Scenario
@@ -324,6 +325,10 @@ def nsga2_pm(problem, pop_size, generations, **options) -> Algorithm:
 def ms_pm(problem, pop_size, generations, **options) -> Algorithm:
     """MS-PM: CMOEA-MS two-stage handling with the preference-point mutation"""
     pm = _uav_options(problem, "ms-pm", options)
+    for k in ("eta_c", "eta_m"):  # make_cmoea_ms takes them for its SBX + PM, unused here
+        if k in options:
+            raise opts.OptionError(f"option {k}: applies to CMOEA-MS's SBX + PM, not to ms-pm's "
+                                   "preference-point mutation")
     variation = _pm_variation(pm, always_pull=True)
     return make_cmoea_ms(problem, pop_size, generations, variation=variation, name="ms-pm",
                          **options)
