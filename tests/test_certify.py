@@ -359,3 +359,25 @@ def test_tolerance_follows_the_path_not_the_box():
     assert not bool(both.nofly_ok[0]) and not bool(both.certified[0])
     assert float(both.nofly_margin[0]) == pytest.approx(float(c.nofly_margin))
     assert both.tolerance == pytest.approx(1e-6 * (2.5e7 + 50))  # the largest, reported
+
+
+def test_zone_distances_use_a_horizontal_tolerance():
+    """A path at 2.5e7 m (tolerance 25 m from its altitude) passing 20 m inside a zone was
+    certified: zone distances are horizontal, so their slack follows x and y. And in a batch
+    each path's reasons follow its own tolerance."""
+    flat_ground = terrain.grid([0.0, 1000.0], [0.0, 1000.0], np.zeros((2, 2)))
+    H = 2.5e7
+    sc = scenarios.make(name="t", terrain=flat_ground, zones=[(500.0, 500.0, 100.0)], start=(0, 0, H),
+                        end=(1000, 1000, H), lower=(0, 0, 0), upper=(1000, 1000, 3e7), h_min=1.0,
+                        theta_max_deg=180, alpha_max_deg=60, l_min=1.0, l_max=1e9, n_waypoints=4, units="m")
+    p = np.array([[0, 0, H], [0, 420, H], [1000, 420, H], [1000, 1000, H]], float)
+    c = problem.certify(p, sc)
+    assert c.tolerance > 20 and not bool(c.nofly_ok) and float(c.nofly_margin) == pytest.approx(-20.0)
+    # a low path in the same batch, one segment 1e-4 short of l_min (= 1): its own reason
+    low = np.array([[0, 0, 5], [0, 0.9999, 5], [600, 600, 5], [1000, 1000, 5]], float)
+    sc_low = sc.replace(start=np.asarray([0, 0, 5], np.float32), end=np.asarray([1000, 1000, 5], np.float32))
+    both = problem.certify(np.stack([p, low]), sc_low)  # p: tolerance 25 m, low: 1e-5 m
+    assert not bool(both.length_ok[1])
+    assert any(r.startswith("length: segment 0 is 0.9999 m, shorter than L_min = 1 m") for r in both.reasons(1))
+    with pytest.raises(ValueError, match="tolerance must be a number >= 0"):
+        problem.certify(p, sc, tolerance="1e-3")

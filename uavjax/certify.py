@@ -175,15 +175,16 @@ class Certificate(NamedTuple):
                 f"exceeds alpha_max = {lim['alpha_max_deg']:g} deg"
             )
         if not v["length_ok"]:
-            tol = lim["tolerance"]
-            if v["seg_len_min"] < lim["l_min"] - tol:
+            # each path has its own tolerance (the limits hold the batch's largest): name
+            # whichever limit is crossed, with digits enough to tell it from the limit
+            if v["seg_len_min"] < lim["l_min"]:
                 out.append(
-                    f"length: segment {int(v['seg_len_min_at'])} is {float(v['seg_len_min']):.4g} "
+                    f"length: segment {int(v['seg_len_min_at'])} is {float(v['seg_len_min']):.7g} "
                     f"{u}, shorter than L_min = {lim['l_min']:g} {u}"
                 )
-            if v["seg_len_max"] > lim["l_max"] + tol:
+            if v["seg_len_max"] > lim["l_max"]:
                 out.append(
-                    f"length: segment {int(v['seg_len_max_at'])} is {float(v['seg_len_max']):.4g} "
+                    f"length: segment {int(v['seg_len_max_at'])} is {float(v['seg_len_max']):.7g} "
                     f"{u}, longer than L_max = {lim['l_max']:g} {u}"
                 )
         if not v["bounds_ok"]:
@@ -420,6 +421,11 @@ def _scale(scenario: Scenario, p: np.ndarray) -> np.ndarray:
     return np.maximum(1.0, z + abs(float(np.asarray(scenario.h_min))))
 
 
+def _horizontal_scale(p: np.ndarray) -> np.ndarray:
+    """Each path's largest horizontal coordinate magnitude, at least 1, ``(B,)``."""
+    return np.maximum(1.0, np.abs(p[..., :2]).max(axis=(-1, -2)) if p.size else np.ones(p.shape[0]))
+
+
 def certify(paths: Any, scenario: Scenario, tolerance: float | None = None) -> Certificate:
     """Exact check of continuous paths ``(..., N_w, 3)``; see the module's docstring.
 
@@ -433,8 +439,8 @@ def certify(paths: Any, scenario: Scenario, tolerance: float | None = None) -> C
     Not jittable (the work adapts to the paths); call it on results.
     """
     p64, batch = _as_paths(paths)
-    if tolerance is not None and not float(tolerance) >= 0:
-        raise ValueError(f"certify: tolerance must be >= 0, got {tolerance}")
+    if tolerance is not None and (isinstance(tolerance, (bool, str)) or not float(tolerance) >= 0):
+        raise ValueError(f"certify: tolerance must be a number >= 0, got {tolerance!r}")
     # each path's own (B,); the largest is the one reported
     tol = (TOLERANCE * _scale(scenario, p64) if tolerance is None
            else np.full(p64.shape[0], float(tolerance)))
@@ -444,7 +450,10 @@ def certify(paths: Any, scenario: Scenario, tolerance: float | None = None) -> C
     zones_xy, zones_r = _live_zones(scenario)
     l_max = sc["l_max"] if scenario.constraint_model == "safe" else math.inf
     # Polygon zones (uavjax.polygons, exact float64) are numbered after the circles.
-    nofly = _with_polygons(p64, scenario, zones_r.size, *_nofly(p64, zones_xy, zones_r, tol))
+    # Zone distances are horizontal: their rounding follows x and y, not the altitude (a
+    # path at 2.5e7 m had 25 m of slack 20 m inside a zone). Never looser than before.
+    tol_h = tol if tolerance is not None else np.minimum(tol, TOLERANCE * _horizontal_scale(p64))
+    nofly = _with_polygons(p64, scenario, zones_r.size, *_nofly(p64, zones_xy, zones_r, tol_h))
     ter, method = _terrain(p64, scenario, sc["h_min"], tol)
     geo = _geometry(p64, scenario, sc, l_max, tol)
     limits = {

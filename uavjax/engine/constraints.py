@@ -93,7 +93,7 @@ PPS_RULES = {
     "delta": opts.real(0.0),
     "tau": opts.real(0.0, 1.0),
     "cp": opts.real(0.0),
-    "l": opts.integer(1),
+    "l": opts.integer(1, 1_000_000),  # a buffer of l generations: an allocatable size
     "small": opts.real(0.0, lo_open=True),
     "feasible_tol": opts.real(0.0),
     "pull_after_tc": opts.flag(),

@@ -333,8 +333,8 @@ def make_pps(
     if n < 3:
         raise ValueError(f"make_pps needs at least 3 weight vectors, got {n} for pop_size={pop_size}")
     T = max(2, math.ceil(n / 10)) if T is None else int(T)
-    if not 2 <= T <= n:
-        raise ValueError(f"neighbourhood size T must be in [2, {n}], got {T}")
+    if not 2 <= T <= n:  # n is known only now: the option's rule checked the rest
+        raise opts.OptionError(f"option T: must be an integer in [2, {n}] (the population), got {T}")
     if constraints is None:
         constraints = pps(pps_params(generations, {}, **PLATEMO_PPS))
     mo = _Moead(problem=problem, W=jnp.asarray(W, jnp.float32), is_nb=jnp.asarray(_neighbours(W, T)),

@@ -54,13 +54,16 @@ class Rule:
         v = _concrete(value)
         if v is None and value is not None:
             return  # traced
+        if isinstance(v, float) and math.isfinite(v) and abs(v) > F32_MAX:
+            raise OptionError(f"option {name}: {value!r} is beyond float32's range ({F32_MAX:.3g}), "
+                              "so the compiled program would hold inf")
         if not self.test(v):
             raise OptionError(f"option {name}: must be {self.wants}, got {value!r}")
 
 
 def _interval(lo, hi, lo_open, hi_open) -> str:
     if lo is None and hi is None:
-        return "a finite number"
+        return "a number finite in float32"
     if hi is None:
         return f"a number {'>' if lo_open else '>='} {lo:g}"
     if lo is None:
@@ -74,12 +77,17 @@ def _inside(v, lo, hi, lo_open, hi_open) -> bool:
     return not (hi is not None and (v >= hi if hi_open else v > hi))
 
 
+#: The largest float32: an option beyond it becomes inf in the compiled program.
+F32_MAX = float(np.finfo(np.float32).max)
+
+
 def real(lo=None, hi=None, *, lo_open=False, hi_open=False, optional=False) -> Rule:
-    """A finite real number in the interval (``optional``: or ``None``)."""
+    """A real number in the interval, finite in float32 (``optional``: or ``None``)."""
     def test(v):
         if v is None:
             return optional
-        return _is_number(v) and math.isfinite(v) and _inside(v, lo, hi, lo_open, hi_open)
+        return (_is_number(v) and math.isfinite(v) and abs(v) <= F32_MAX
+                and _inside(v, lo, hi, lo_open, hi_open))
     wants = _interval(lo, hi, lo_open, hi_open) + (" or None" if optional else "")
     return Rule(test, wants)
 
