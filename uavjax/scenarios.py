@@ -22,7 +22,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from uavjax.terrain import F32_TINY, AnalyticTerrain, GridTerrain, analytic
+from uavjax.terrain import F32_TINY, AnalyticTerrain, GridTerrain, analytic, round_up_f32
 
 __all__ = [
     "Scenario",
@@ -141,13 +141,6 @@ def _f32(a: Any, shape: tuple | None = None) -> jax.Array:
     if shape is not None:
         arr = arr.reshape(shape)
     return jnp.asarray(arr)
-
-
-def round_up_f32(v: Any) -> np.ndarray:
-    """The least float32 values ``>= v`` (float64 input, elementwise)."""
-    v = np.asarray(v, np.float64)
-    r = v.astype(np.float32)
-    return np.where(r.astype(np.float64) < v, np.nextafter(r, np.float32(np.inf)), r)
 
 
 def covering_circles(zones: Any) -> tuple[np.ndarray, np.ndarray]:

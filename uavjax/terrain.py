@@ -94,7 +94,7 @@ def analytic(h, o1, o2, L1, L2) -> AnalyticTerrain:
             slope = np.abs(h64) * np.sqrt(2.0 / (np.e * np.minimum(l1, l2)))
         lift = float(np.nansum(np.where(move > 0, slope * move, 0.0)))
         if np.isfinite(lift) and lift > 0:
-            extra = np.array([_round_up(lift), 0.0, 0.0, FLAT_L, FLAT_L], np.float32)
+            extra = np.array([round_up_f32(lift), 0.0, 0.0, FLAT_L, FLAT_L], np.float32)
             arrs = [np.append(a, v) for a, v in zip(arrs, extra, strict=True)]
     return AnalyticTerrain(*(jnp.asarray(a) for a in arrs))
 
@@ -125,7 +125,7 @@ def grid(x, y, z) -> GridTerrain:
     if x.size >= 2 and y.size >= 2 and z.shape == (y.size, x.size) and np.isrealobj(z_given):
         lift = node_shift_lift(x64, y64, z_given, x, y)
         if lift > 0:
-            z = _round_up(z_given.astype(np.float64) + lift)
+            z = round_up_f32(z_given.astype(np.float64) + lift)
     if x.size < 2 or y.size < 2:
         raise ValueError(f"GridTerrain needs at least 2 nodes per axis, got nx={x.size}, ny={y.size}")
     if z.shape != (y.size, x.size):
@@ -160,8 +160,11 @@ def node_shift_lift(x64, y64, z, x32, y32) -> float:
     return float(lift) if np.isfinite(lift) else 0.0
 
 
-def _round_up(v) -> np.ndarray:
-    r = np.asarray(v, np.float64).astype(np.float32)
+def round_up_f32(v) -> np.ndarray:
+    """The least float32 values ``>= v`` (float64 input, elementwise): a height or a radius
+    that must not lose its margin in the cast."""
+    v = np.asarray(v, np.float64)
+    r = v.astype(np.float32)
     return np.where(r.astype(np.float64) < v, np.nextafter(r, np.float32(np.inf)), r)
 
 

@@ -23,7 +23,7 @@ import numpy as np
 
 from uavjax.geo import GeoError, require
 from uavjax.geo.frame import LocalFrame
-from uavjax.terrain import GridTerrain, grid
+from uavjax.terrain import GridTerrain, grid, round_up_f32
 
 __all__ = ["read_geotiff", "VERTICAL_UNITS", "MAX_GRID_NODES", "MAX_WINDOW_PIXELS", "VOID_BELOW_M"]
 
@@ -99,15 +99,7 @@ def read_geotiff(
     xs = x0 + res * np.arange(nx)
     ys = y0 + res * np.arange(ny)
     _check_nodata(z, xs, ys, frame, path, fail)
-    return grid(xs, ys, _round_up_f32(z))
-
-
-def _round_up_f32(z: np.ndarray) -> np.ndarray:
-    """``z`` in float32, rounded up where rounding to nearest went down: the envelope must
-    not lose its margin in the cast."""
-    z32 = z.astype(np.float32)
-    low = z32.astype(np.float64) < z
-    return np.where(low, np.nextafter(z32, np.float32(np.inf)), z32)
+    return grid(xs, ys, round_up_f32(z))  # the envelope must not lose its margin in the cast
 
 
 def _band_scaling(src: Any, path: Any, fail) -> tuple[float, float]:
