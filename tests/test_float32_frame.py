@@ -125,3 +125,20 @@ def test_a_lifted_map_is_not_written_back_without_its_lift():
     with pytest.raises(ValueError, match="holds a lift for peak centres float32 moved"):
         mapgen.to_toml(sc)
     assert "peaks = [" in mapgen.to_toml(scenarios.get("scenario1"))
+
+
+def test_a_start_inside_the_grown_zone_is_refused_at_load(tmp_path):
+    """The start 0.1 mm outside a circle whose centre float32 moves, so inside the model's
+    grown circle: loaded, and then every path failed at its first segment."""
+    import pytest
+
+    text = (
+        'name = "start-zone"\nzones = [ { x = 4000.0001, y = 4000.0001, r = 1.0 } ]\n'
+        "[path]\nstart = [4001.0000708, 4000.0001, 3.0]\nend = [4010.0, 4010.0, 3.0]\nn_waypoints = 5\n"
+        "[bounds]\nlower = [3990.0, 3990.0, 0.0]\nupper = [4020.0, 4020.0, 6.0]\n"
+        "[limits]\nh_min = 0.1\ntheta_max_deg = 120.0\nalpha_max_deg = 45.0\nl_min = 0.1\nl_max = 20.0\n"
+        '[terrain]\ntype = "peaks"\npeaks = [ { h = 0.0, o1 = 0.0, o2 = 0.0, L1 = 1.0, L2 = 1.0 } ]\n')
+    (tmp_path / "s.toml").write_text(text)
+    with pytest.raises(scenarios.ScenarioError, match=r"path.start: lies inside no-fly zone zones\[0\] .*"
+                                                       r"the model's for the given 1: grown to hold it"):
+        scenarios.load(tmp_path / "s.toml")

@@ -366,3 +366,21 @@ def test_geotiff_band_scale_and_offset_are_applied(tmp_path):
     # the raw values rise by 1 per pixel along each axis: about 200 across the ~99 x 99 nodes
     # here, so 100 m scaled (200 m if the scale were dropped, offset kept)
     assert 90.0 < zm.max() - zm.min() < 110.0, (zm.min(), zm.max())
+
+
+def test_an_untagged_void_in_a_scaled_band_is_still_a_void(tmp_path):
+    """A decimetre int16 DEM's -32768 voids read as -3276.8 m once the scale applied: no
+    longer "deeper than any ocean", so they loaded as ground."""
+    fr = frame(ORIGIN, "km")
+    res = 0.1
+    xs = np.arange(-1.0, 10.0 + 1e-9, res)
+    raw = np.full((xs.size, xs.size), 5000, np.int16)  # 500 m in decimetres
+    raw[:, 40:45] = -32768
+    t = from_origin((xs[0] - res / 2) * 1000, (xs[-1] + res / 2) * 1000, res * 1000, res * 1000)
+    with rasterio.open(tmp_path / "dem.tif", "w", driver="GTiff", height=xs.size, width=xs.size,
+                       count=1, dtype="int16", crs=fr.crs, transform=t) as dst:
+        dst.write(raw, 1)
+        dst.scales = (0.1,)
+    doc = base_doc(terrain={"type": "geotiff", "file": "dem.tif", "resolution": res})
+    with pytest.raises(ScenarioError, match=r"cells of raw value -32768 \(height -3276.8\) .*\(a void marker\)"):
+        scenarios.load(write_doc(tmp_path, doc))

@@ -762,3 +762,27 @@ def test_small_input_slips_get_a_clear_answer(tmp_path):
 def test_list_takes_nothing_else():
     rc, _, err = main("--list", "scenario3")
     assert_one_line(rc, err, "--list: takes nothing else, got scenario3")
+
+
+def test_a_file_put_into_out_during_a_run_survives_it(tmp_path):
+    """The check before a run cannot see a file added while it runs (or before --resume):
+    finish() deleted it with the old folder. It now moves into the new one, unlisted, so the
+    next run into the folder refuses."""
+    from uavjax.run_folder import FolderError, RunFolder
+
+    out = tmp_path / "run"
+    out.mkdir()
+    record = {"argv": ["scenario2"], "out": str(out), "scenario": "scenario2",
+              "scenario_fingerprint": "x", "files": ["summary.json"]}
+    (out / "settings.json").write_text(json.dumps(record))
+    (out / "summary.json").write_text("{}")
+    folder = RunFolder.for_new_run(str(out))
+    folder.start(record)
+    with open(os.path.join(folder.partial, "summary.json"), "w") as fh:  # the new run's results
+        fh.write('{"new": 1}')
+    (out / "notes.txt").write_text("mine")  # added while the run goes on
+    folder.finish()
+    assert (out / "notes.txt").read_text() == "mine" and json.loads((out / "summary.json").read_text()) == {"new": 1}
+    assert "notes.txt" not in json.loads((out / "settings.json").read_text())["files"]
+    with pytest.raises(FolderError, match="also holds files the run did not write"):
+        RunFolder.for_new_run(str(out))

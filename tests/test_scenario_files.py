@@ -338,6 +338,9 @@ def test_an_approximately_placed_map_says_so_in_every_export(jacksboro, tmp_path
     assert "placed on the Earth only approximately" in json.dumps(doc)
     assert "placed on the Earth only approximately" in (tmp_path / "out" / "path.plan").read_text()
     assert any(f.endswith(".waypoints.warning.txt") for f in files)
+    # an explicit origin does not lift the warning: the approximation is in x and y
+    E.export(ROUTE, jacksboro, tmp_path / "out2", formats=("geojson",), origin=tuple(jacksboro.origin))
+    assert "placed on the Earth only approximately" in (tmp_path / "out2" / "path.geojson").read_text()
     folder = types.SimpleNamespace(partial=str(tmp_path / "cli"), out=str(tmp_path / "cli"))
     os.makedirs(folder.partial)
     cli._export(argparse.Namespace(force=False, algorithm="a"), jacksboro, folder, "j", ROUTE, ["plan"], True)

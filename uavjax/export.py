@@ -118,10 +118,12 @@ def _atomic_write(filename: str | os.PathLike, text: str) -> None:
 def _origin_of(scenario: Any, origin: Sequence[float] | None) -> tuple[tuple[float, ...], str | None]:
     """The origin to use and, when it is the placeholder or the scenario is placed only
     approximately on the Earth, the warning to attach."""
+    # the approximation is in the map's own x and y, so it holds whatever origin is given
+    placement = getattr(scenario, "placement_warning", "") or None
     if origin is not None:
-        return tuple(float(v) for v in origin), None
+        return tuple(float(v) for v in origin), placement
     if getattr(scenario, "origin", None) is not None:
-        return tuple(float(v) for v in scenario.origin), (getattr(scenario, "placement_warning", "") or None)
+        return tuple(float(v) for v in scenario.origin), placement
     return DEFAULT_ORIGIN, (
         f"scenario {getattr(scenario, 'name', '?')!r} has no geographic origin; positions are "
         f"relative to the placeholder origin (lat, lon, alt) = {DEFAULT_ORIGIN} and do not "

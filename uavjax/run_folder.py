@@ -52,17 +52,25 @@ def _is_run_folder(path: str) -> bool:
     return isinstance(doc, dict) and "argv" in doc
 
 
-def _foreign_files(path: str, entries: list[str]) -> list[str]:
-    """The entries of run folder ``path`` that its record does not list (none for a folder
+def _listed_files(path: str) -> list[str] | None:
+    """The files run folder ``path``'s record says its run wrote (``None``: no list, a folder
     written before runs listed their files)."""
     try:
         with open(os.path.join(path, SETTINGS)) as fh:
             listed = json.load(fh).get("files")
     except (OSError, ValueError, AttributeError):
+        return None
+    return listed if isinstance(listed, list) else None
+
+
+def _foreign_files(path: str, entries: list[str]) -> list[str]:
+    """The entries of run folder ``path`` that its record does not list, and folders (a run
+    writes none): none for a folder without a list."""
+    listed = _listed_files(path)
+    if listed is None:
         return []
-    if not isinstance(listed, list):
-        return []
-    return sorted(set(entries) - set(listed) - {SETTINGS})
+    return sorted(n for n in set(entries) - {SETTINGS}
+                  if n not in listed or os.path.isdir(os.path.join(path, n)))
 
 
 def _writable(path: str) -> bool:
@@ -195,6 +203,13 @@ class RunFolder:
                 doc = _read_settings(record)
                 doc["files"] = sorted(n for n in os.listdir(self.partial) if n != SETTINGS)
                 atomic_write_json(record, doc)
+            # A file put into OUT while the run went on (or before a --resume) is the user's:
+            # it moves into the new folder, unlisted, so the next run into it refuses.
+            # (Only where OUT's record lists its run's files: an older folder's are not known.)
+            if os.path.isdir(self.out):
+                for name in _foreign_files(self.out, os.listdir(self.out)):
+                    if not os.path.lexists(os.path.join(self.partial, name)):
+                        os.rename(os.path.join(self.out, name), os.path.join(self.partial, name))
             if os.path.exists(self.out):
                 old = f"{self.out}.old-{os.getpid()}"
                 os.rename(self.out, old)

@@ -19,7 +19,14 @@ import numpy as np
 # and north are undefined); checked at load time so a file fails early. No geo package needed.
 from uavjax.geo import cut
 from uavjax.geo.frame import ORIGIN_LAT_LIMIT
-from uavjax.scenarios import CONSTRAINT_MODELS, Scenario, ScenarioError, make, separation_problem
+from uavjax.scenarios import (
+    CONSTRAINT_MODELS,
+    Scenario,
+    ScenarioError,
+    covering_circles,
+    make,
+    separation_problem,
+)
 from uavjax.terrain import F32_TINY as _F32_TINY
 from uavjax.terrain import AnalyticTerrain, GridTerrain, analytic, flush_subnormal, grid, height
 
@@ -157,6 +164,11 @@ class _File:
         if not isinstance(value, bool):
             raise self.fail(field, f"must be true or false, got {_tname(value)} {_short(value)}")
         return value
+
+
+def _as_modelled(given: float, model: float) -> str:
+    """A note when the model's radius is not the one the file gives."""
+    return "" if float(np.float32(given)) == model else f", the model's for the given {given:g}: grown to hold it"
 
 
 def _missing(file: Path) -> str:
@@ -544,10 +556,15 @@ def _check_endpoints(f: _File, s: dict, zones: list, ter: Any, crs: str | None =
             if not lower[i] <= pt[i] <= upper[i]:
                 raise f.fail(f"path.{key}", f"{ax} = {pt[i]:g} is outside the bounds "
                                             f"[{lower[i]:g}, {upper[i]:g}]{frame if i < 2 else ''}")
-        for i, (zx, zy, zr) in enumerate(zones):
-            dist = math.hypot(pt[0] - zx, pt[1] - zy)
+        # as the model holds them: float32 start and circles grown to cover their rounding
+        # (a start just outside the given circle but inside the grown one fails every path)
+        cxy, cr = covering_circles(zones)
+        p32 = np.asarray(pt[:2], np.float32).astype(np.float64)
+        for i, ((zx, zy), zr) in enumerate(zip(cxy.astype(np.float64), cr.astype(np.float64), strict=True)):
+            dist = math.hypot(p32[0] - zx, p32[1] - zy)
             if dist < zr:
-                raise f.fail(f"path.{key}", f"lies inside no-fly zone zones[{i}] (distance {dist:g} from its centre < radius {zr:g})")
+                raise f.fail(f"path.{key}", f"lies inside no-fly zone zones[{i}] (distance {dist:g} from its centre < "
+                                            f"radius {zr:g}{_as_modelled(zones[i][2], zr)})")
     why = separation_problem(s["start"], s["end"], lower, upper)
     if why:
         raise f.fail("path.end", why)

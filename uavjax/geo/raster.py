@@ -225,12 +225,20 @@ def _read_window(src: Any, frame: LocalFrame, target: tuple, unit_m: float, path
     raw = src.read(1, window=win, masked=True).astype(np.float64).filled(np.nan)
     band = raw * scale + offset  # the heights GDAL and QGIS read (int16 DEMs are often scaled)
     deep = band * unit_m < VOID_BELOW_M
+    # An integer band's most negative value is the usual untagged void; once a scale applies
+    # (decimetres: -32768 is -3276.8 m) it no longer reads as deeper than any ocean.
+    dtype = np.dtype(src.dtypes[0])
+    if np.issubdtype(dtype, np.signedinteger):
+        deep |= raw == np.iinfo(dtype).min
     if deep.any():
         v = float(raw[deep][0])
         tag = "no nodata tag" if src.nodata is None else f"nodata tagged as {src.nodata:g}, not this"
-        raise fail("terrain.file", f"GeoTIFF {str(path)!r} has {int(deep.sum())} cells of height {v:g} "
-                   f"under the mission box, below {VOID_BELOW_M:g} m (deeper than any ocean: a void "
-                   f"marker) and {tag}; tag it (gdal_edit.py -a_nodata {v:g} FILE) and give terrain.nodata")
+        what = (f"height {v:g}" if (scale, offset) == (1.0, 0.0)
+                else f"raw value {v:g} (height {float(band[deep][0]):g})")
+        raise fail("terrain.file", f"GeoTIFF {str(path)!r} has {int(deep.sum())} cells of {what} "
+                   f"under the mission box, below {VOID_BELOW_M:g} m (deeper than any ocean) or the "
+                   f"band type's least value (a void marker) and {tag}; tag it "
+                   f"(gdal_edit.py -a_nodata {v:g} FILE) and give terrain.nodata")
     t = src.transform  # the window's transform: the file's, shifted to pixel (c0, r0)
     wt = type(t)(t.a, t.b, t.c + t.a * c0 + t.b * r0, t.d, t.e, t.f + t.d * c0 + t.e * r0)
     return band, wt
