@@ -37,12 +37,15 @@ def test_rounded_grid_stays_above_the_given_surface():
     py = rng.uniform(gy[0], gy[-1], 4000)
     model = height64(px, py, to64(t))  # the model's own nodes and heights, in float64
     given = _bilinear64(gx, gy, gz, px, py)
-    assert np.all(model >= given), float(np.min(model - given))
+    assert np.all(model >= given - 1e-9), float(np.min(model - given))  # 1e-9: float64 noise
     # without the lift the rounded surface sits up to slope x move = 1.3 m below the given one
     plain = terrain.GridTerrain(t.x, t.y, np.asarray(gz, np.float32))
     assert np.min(height64(px, py, to64(plain)) - given) < -1.0
     # the lift is the bound, not more: 10 m/m x 0.13 m (+ the y rounding, where z is flat)
     assert float(np.max(np.asarray(t.z) - gz)) < 10.0 * moved + 1e-3
+    # and local: nodes two cells and more from the cliff keep their heights (it was global)
+    np.testing.assert_array_equal(np.asarray(t.z)[:, :4], 0.0)
+    np.testing.assert_array_equal(np.asarray(t.z)[:, 8:], 300.0)
 
 
 def test_exact_grid_keeps_its_heights():
@@ -90,41 +93,33 @@ def test_a_path_through_the_given_zone_is_not_certified():
 
 def test_rounded_peaks_stay_above_the_given_peaks():
     """A peak centred at easting 4001500.13 moves 0.12 m in float32; on its 11 m/m flank a
-    path certified 0.08 m above h_min flew 1.2 m below it over the peak as given."""
-    h, o1, o2, L = [300.0, 120.0], [4_001_500.13, 4_000_900.0], [1_500.0, 1_700.37], [400.0, 900.0]
+    path certified 0.08 m above h_min flew 1.2 m below it over the peak as given. Each moved
+    peak now covers its given one locally (a little higher and wider, a pit shallower and
+    narrower), not by a lift of the whole map."""
+    h, L = [300.0, 120.0, -40.0], [400.0, 900.0, 250.0]
+    o1, o2 = [4_001_500.13, 4_000_900.0, 4_001_450.07], [1_500.0, 1_700.37, 1_420.3]
     t = terrain.analytic(h, o1, o2, L, L)
-    assert t.h.shape == (3,) and float(t.L1[-1]) == float(np.float32(terrain.FLAT_L))  # the lift: a flat peak
+    assert t.h.shape == (3,)  # no extra peak
     rng = np.random.default_rng(0)
-    x = rng.uniform(4_001_400.0, 4_001_600.0, 20000)
-    y = rng.uniform(1_400.0, 1_800.0, 20000)
-    given = sum(hk * np.exp(-((x - a) ** 2) / lk - ((y - b) ** 2) / lk)
-                for hk, a, b, lk in zip(h, o1, o2, L, strict=True))
+    x = rng.uniform(4_001_300.0, 4_001_700.0, 40000)
+    y = rng.uniform(1_300.0, 1_900.0, 40000)
+
+    def given(x, y):
+        return sum(hk * np.exp(-((x - a) ** 2) / lk - ((y - b) ** 2) / lk)
+                   for hk, a, b, lk in zip(h, o1, o2, L, strict=True))
+
     # the map is max(h1, peaks) with the same h1 in both: the peaks' part decides
     model = _h2_64(x, y, to64(t))
-    assert np.all(model >= given), float(np.min(model - given))
-    plain = terrain.AnalyticTerrain(*(a[:-1] for a in t))  # without the lift: below the given
-    assert float(np.min(_h2_64(x, y, to64(plain)) - given)) < -0.5
-    # the lift is the bound, not more: sum of steepest slopes x moves, about 1.2 m here
-    assert float(t.h[-1]) < 2.0
-    # exact centres: no flat peak, the fields as given
+    assert np.all(model >= given(x, y)), float(np.min(model - given(x, y)))
+    plain = terrain.AnalyticTerrain(*(np.asarray(a, np.float32) for a in (h, o1, o2, L, L)))
+    assert float(np.min(_h2_64(x, y, to64(plain)) - given(x, y))) < -0.5  # rounded, not covered
+    # local: 3 km away the model is the given map to 1e-6 m (a global lift was 12 m there)
+    fx, fy = np.full(100, 4_004_500.0), np.linspace(0.0, 3000.0, 100)
+    assert float(np.max(np.abs(_h2_64(fx, fy, to64(t)) - given(fx, fy)))) < 1e-6
+    # exact centres: the fields as given
     exact = terrain.analytic([1.0, 2.0], [10.0, 20.5], [3.25, 4.0], [5.0, 6.0], [5.0, 6.0])
-    assert exact.h.shape == (2,)
-    sc3 = scenarios.get("scenario3")
-    assert not np.any(np.asarray(sc3.terrain.L1) == np.float32(terrain.FLAT_L))
-
-
-def test_a_lifted_map_is_not_written_back_without_its_lift():
-    """mapgen.to_toml writes a Scenario's peaks; the lift peak (L = 1e30) cannot be written
-    (files hold magnitudes up to 1e9), and without it the written map would be lower."""
-    import pytest
-
-    from uavjax import mapgen
-
-    t = terrain.analytic([300.0], [4_001_500.13], [1_500.0], [400.0], [400.0])
-    sc = scenarios.get("scenario1").replace(terrain=t)
-    with pytest.raises(ValueError, match="holds a lift for peak centres float32 moved"):
-        mapgen.to_toml(sc)
-    assert "peaks = [" in mapgen.to_toml(scenarios.get("scenario1"))
+    np.testing.assert_array_equal(np.asarray(exact.h), np.float32([1.0, 2.0]))
+    np.testing.assert_array_equal(np.asarray(exact.L1), np.float32([5.0, 6.0]))
 
 
 def test_a_start_inside_the_grown_zone_is_refused_at_load(tmp_path):

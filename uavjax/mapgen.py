@@ -26,7 +26,7 @@ import numpy as np
 from uavjax import routes
 from uavjax.scenario_file import MAX_MAGNITUDE
 from uavjax.scenarios import Scenario, make, separation_problem
-from uavjax.terrain import F32_TINY, FLAT_L, analytic
+from uavjax.terrain import F32_TINY, analytic
 
 __all__ = ["MapSettings", "MapError", "Map", "generate", "generate_many", "to_toml",
            "pad_peaks", "pad_zones", "check_path", "witness", "PLACEMENTS"]
@@ -387,11 +387,6 @@ def to_toml(m: Map | Scenario, comment: str | None = None) -> str:
               f"h_min = {_num(scen.h_min)}", f"theta_max_deg = {_num(theta)}",
               f"alpha_max_deg = {_num(alpha)}", f"l_min = {_num(scen.l_min)}",
               f"l_max = {_num(scen.l_max)}", "", "[terrain]", 'type = "peaks"', "peaks = ["]
-    if np.any(np.asarray(t.L1) >= np.float32(FLAT_L)):
-        # the lift for rounded centres (terrain.analytic) has no place in a file, whose
-        # values are float32-exact and would load without it: a lower map than this one
-        raise ValueError("to_toml: the terrain holds a lift for peak centres float32 moved; write "
-                         "the file it was read from instead")
     for h, o1, o2, l1, l2 in zip(*(np.asarray(a) for a in t), strict=True):
         if h > 0:
             lines.append(f"  {{ h = {_num(h)}, o1 = {_num(o1)}, o2 = {_num(o2)}, "

@@ -68,35 +68,63 @@ class UniformGridTerrain(GridTerrain):
     __slots__ = ()
 
 
-#: ``L`` of the flat "peak" that carries :func:`analytic`'s lift: ``exp(-d^2 / L)`` is 1 in
-#: float32 for any distance on a map (below 1e9), so the peak adds its height everywhere.
-FLAT_L = 1e30
-
-
 def analytic(h, o1, o2, L1, L2) -> AnalyticTerrain:
     """An :class:`AnalyticTerrain` from five equal-length sequences (cast to float32).
 
     A peak centre float32 cannot hold exactly moves the peak by up to half a float32 step
-    (0.125 m at 4e6), which on its flank lowers the ground by the slope times the move. When
-    any centre moves, one flat peak (``L = FLAT_L``) of height
-    ``sum_k |h_k| sqrt(2 / (e min(L1_k, L2_k))) |move_k|`` (each peak's steepest slope times its
-    move) is added, so the peaks' sum, and the map ``max(h1, peaks)``, is nowhere below the
-    one given. Exact float32 centres (every built-in map) are kept as given.
+    (0.125 m at 4e6), which on its flank lowers the ground. Such a peak is made to cover the
+    one given, locally (:func:`_covering_peak`): a little higher and wider about the rounded
+    centre (a pit a little shallower and narrower), so the peaks' sum, and the map
+    ``max(h1, peaks)``, is nowhere below the one given. Exact float32 centres (every built-in
+    map) are kept as given.
     """
     arrs64 = [np.asarray(a, dtype=np.float64).reshape(-1) for a in (h, o1, o2, L1, L2)]
     if len({a.shape for a in arrs64}) != 1:
         raise ValueError(f"AnalyticTerrain fields must have equal length, got {[a.shape for a in arrs64]}")
     arrs = [a.astype(np.float32) for a in arrs64]
     h64, o1_64, o2_64, l1, l2 = arrs64
-    move = np.hypot(o1_64 - arrs[1].astype(np.float64), o2_64 - arrs[2].astype(np.float64))
-    if move.size and np.any(move > 0):
-        with np.errstate(all="ignore"):  # a bad L is refused by the callers' checks
-            slope = np.abs(h64) * np.sqrt(2.0 / (np.e * np.minimum(l1, l2)))
-        lift = float(np.nansum(np.where(move > 0, slope * move, 0.0)))
-        if np.isfinite(lift) and lift > 0:
-            extra = np.array([round_up_f32(lift), 0.0, 0.0, FLAT_L, FLAT_L], np.float32)
-            arrs = [np.append(a, v) for a, v in zip(arrs, extra, strict=True)]
+    dx = np.abs(o1_64 - arrs[1].astype(np.float64))
+    dy = np.abs(o2_64 - arrs[2].astype(np.float64))
+    moved = (dx > 0) | (dy > 0)
+    if np.any(moved):
+        with np.errstate(all="ignore"):  # a bad h or L is refused by the callers' checks
+            hk, l1k, l2k = _covering_peak(h64, l1, l2, dx, dy)
+        ok = moved & np.isfinite(hk) & np.isfinite(l1k) & np.isfinite(l2k) & (l1k > 0) & (l2k > 0)
+        arrs[0] = np.where(ok, hk, arrs[0])
+        arrs[3] = np.where(ok, l1k, arrs[3])
+        arrs[4] = np.where(ok, l2k, arrs[4])
     return AnalyticTerrain(*(jnp.asarray(a) for a in arrs))
+
+
+def _covering_peak(h, l1, l2, dx, dy):
+    """Float32 ``(h', L1', L2')`` of a peak about the rounded centre that covers (``h > 0``:
+    is at or above; a pit, ``h < 0``: at or below in depth) the given peak, whose centre lies
+    ``(dx, dy)`` away.
+
+    Per axis, with ``e = min(1/2, d / sqrt(L))``: ``(r - d)^2 >= (1 - e) r^2 - d^2 (1/e - 1)``
+    (from ``2 r d <= e r^2 + d^2 / e``), so ``exp(-(r - d)^2 / L) <= exp(d^2 (1/e - 1) / L)
+    exp(-r^2 / (L / (1 - e)))``: a peak higher by that factor and wider by ``1 / (1 - e)``
+    covers the given one (about ``d / sqrt(L)`` each, 0.6 % for 0.125 m on a peak of
+    ``L = 400`` m^2). For a pit, ``(r + d)^2 <= (1 + e) r^2 + d^2 (1 + 1/e)`` gives the
+    shallower, narrower one. An axis whose centre did not move is kept."""
+    def axis(d, L, sign):
+        e = np.where(d > 0, np.minimum(0.5, d / np.sqrt(L)), 0.0)
+        inv = np.where(d > 0, 1.0 / np.where(d > 0, e, 1.0), 0.0)
+        if sign > 0:
+            return np.where(d > 0, d * d * (inv - 1.0) / L, 0.0), L / (1.0 - e)
+        return np.where(d > 0, -d * d * (inv + 1.0) / L, 0.0), L / (1.0 + e)
+
+    up = h > 0
+    fx_up, l1_up = axis(dx, l1, +1)
+    fy_up, l2_up = axis(dy, l2, +1)
+    fx_dn, l1_dn = axis(dx, l1, -1)
+    fy_dn, l2_dn = axis(dy, l2, -1)
+    h_new = h * np.exp(np.where(up, fx_up + fy_up, fx_dn + fy_dn))
+    # rounded so as to cover still: a peak up and wider, a pit's depth down and narrower
+    h32 = np.where(up, round_up_f32(h_new), -round_down_f32(-h_new))
+    l1_32 = np.where(up, round_up_f32(l1_up), round_down_f32(l1_dn))
+    l2_32 = np.where(up, round_up_f32(l2_up), round_down_f32(l2_dn))
+    return h32.astype(np.float32), l1_32.astype(np.float32), l2_32.astype(np.float32)
 
 
 #: float32's smallest normal number: XLA on CPU flushes smaller magnitudes (subnormals) to 0.
@@ -124,7 +152,7 @@ def grid(x, y, z) -> GridTerrain:
     z = z_given.astype(np.float32)
     if x.size >= 2 and y.size >= 2 and z.shape == (y.size, x.size) and np.isrealobj(z_given):
         lift = node_shift_lift(x64, y64, z_given, x, y)
-        if lift > 0:
+        if np.any(lift > 0):
             z = round_up_f32(z_given.astype(np.float64) + lift)
     if x.size < 2 or y.size < 2:
         raise ValueError(f"GridTerrain needs at least 2 nodes per axis, got nx={x.size}, ny={y.size}")
@@ -139,25 +167,42 @@ def grid(x, y, z) -> GridTerrain:
     return kind(jnp.asarray(x), jnp.asarray(y), jnp.asarray(z))
 
 
-def node_shift_lift(x64, y64, z, x32, y32) -> float:
+def node_shift_lift(x64, y64, z, x32, y32) -> np.ndarray | float:
     """How far the bilinear surface on nodes ``(x32, y32)`` can lie below the one on
-    ``(x64, y64)``, the same heights ``z``: ``Gx dx + Gy dy``, with ``dx``, ``dy`` the largest
-    moves of a node coordinate and ``Gx``, ``Gy`` the steepest slope along a grid line.
+    ``(x64, y64)``, the same heights ``z``, as a raise of each node ``(ny, nx)`` (0.0 when no
+    node moved).
 
     Within a cell the rounded grid maps each point to a point of the given grid at most
-    ``(dx, dy)`` away (the move of a cell's ends, interpolated), and a bilinear surface changes
-    by at most the steepest edge slope per unit along each axis, so adding this to every
-    height keeps the rounded surface above the given one. 0 when no node moved."""
+    ``(dx, dy)`` away (the largest moves of a node coordinate: the cell's ends' moves,
+    interpolated), in that cell or a neighbour. A bilinear cell changes by at most its
+    steepest edge slope per unit along each axis, so a cell's points can be low by at most
+    ``gx dx + gy dy`` with the steepest slopes of the 3 x 3 cells about it. Each node is raised
+    by the largest of that over the 5 x 5 cells about it, which holds for the four cells it
+    corners; a cell's surface is then raised by at least its own bound everywhere (bilinear
+    weights are >= 0 and sum to 1). Local: a cliff raises the ground near it, not the map."""
     dx = float(np.max(np.abs(np.asarray(x64, np.float64) - np.asarray(x32, np.float64))))
     dy = float(np.max(np.abs(np.asarray(y64, np.float64) - np.asarray(y32, np.float64))))
     if dx == 0.0 and dy == 0.0:
         return 0.0
     z = np.asarray(z, np.float64)
     with np.errstate(all="ignore"):  # a bad grid is refused by the caller's checks
-        gx = np.nanmax(np.abs(np.diff(z, axis=1)) / np.diff(np.asarray(x64, np.float64))[None, :])
-        gy = np.nanmax(np.abs(np.diff(z, axis=0)) / np.diff(np.asarray(y64, np.float64))[:, None])
-    lift = gx * dx + gy * dy
-    return float(lift) if np.isfinite(lift) else 0.0
+        sx = np.abs(np.diff(z, axis=1)) / np.diff(np.asarray(x64, np.float64))[None, :]  # (ny, nx-1)
+        sy = np.abs(np.diff(z, axis=0)) / np.diff(np.asarray(y64, np.float64))[:, None]  # (ny-1, nx)
+        cell = np.maximum(sx[:-1], sx[1:]) * dx + np.maximum(sy[:, :-1], sy[:, 1:]) * dy  # (ny-1, nx-1)
+    cell = np.where(np.isfinite(cell), cell, 0.0)
+    # node (j, i) corners cells (j-1..j, i-1..i); their 3 x 3 neighbourhoods: cells j-2..j+1
+    ny, nx = z.shape
+    pad = np.pad(cell, ((2, 2), (2, 2)))  # zeros beyond the grid: no cell there
+    lift = np.zeros((ny, nx))
+    for a in range(4):
+        for b in range(4):
+            lift = np.maximum(lift, pad[a:a + ny, b:b + nx])
+    return lift
+
+
+def round_down_f32(v) -> np.ndarray:
+    """The greatest float32 values ``<= v`` (float64 input, elementwise)."""
+    return -round_up_f32(-np.asarray(v, np.float64))
 
 
 def round_up_f32(v) -> np.ndarray:
