@@ -137,3 +137,17 @@ def test_a_start_inside_the_grown_zone_is_refused_at_load(tmp_path):
     with pytest.raises(scenarios.ScenarioError, match=r"path.start: lies inside no-fly zone zones\[0\] .*"
                                                        r"the model's for the given 1: grown to hold it"):
         scenarios.load(tmp_path / "s.toml")
+
+
+def test_rounded_polygon_holds_the_given_polygon():
+    """A polygon built in code at easting 4e6 lost up to 0.12 m per vertex in float32, and a
+    leg 184 m long inside the given polygon was certified. It is grown to cover its rounding."""
+    from shapely.geometry import Polygon
+
+    ring = np.array([[E0 + 100.3, 1_000.11], [E0 + 600.2, 1_000.11], [E0 + 600.2, 1_400.29],
+                     [E0 + 350.7, 1_200.13], [E0 + 100.3, 1_400.29]])  # concave
+    (model,) = scenarios.covering_polygons([ring])
+    m32 = model.astype(np.float32).astype(np.float64)  # as the scenario will hold it
+    assert Polygon(m32).contains(Polygon(ring))
+    exact = ring.astype(np.float32).astype(np.float64)
+    np.testing.assert_array_equal(scenarios.covering_polygons([exact])[0], exact)  # kept as given

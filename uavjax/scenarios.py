@@ -216,12 +216,36 @@ def make(
     )
 
 
+def covering_polygons(polygons: Any) -> list[np.ndarray]:
+    """Polygon rings whose float32 form holds the ring as given: a ring whose vertices
+    float32 moves (by up to ``d``) is grown outwards by ``2.01 d`` (the move, and the grown
+    ring's own rounding) with mitred corners (shapely, the geo extra; without it such a ring
+    is refused). Exact float32 rings (a zones file's, in a frame centred on the map, up to
+    mm; every ring built from float32 values) are kept as given."""
+    out = []
+    for k, ring in enumerate(polygons):
+        r = np.asarray(ring, np.float64).reshape(-1, 2)
+        move = float(np.max(np.hypot(*(r - r.astype(np.float32).astype(np.float64)).T))) if r.size else 0.0
+        if move > 0:
+            from uavjax.geo import GeoError
+            from uavjax.geo.zones import _grown, _ring_ccw
+
+            try:
+                r = _ring_ccw(_grown(np.vstack([r, r[:1]]), 2.01 * move))
+            except GeoError as e:  # the geo extra missing
+                raise ValueError(f"polygon {k}: float32 moves its vertices by up to {move:.3g}, and "
+                                 f"growing it to cover that needs shapely ({e}); give its vertices "
+                                 "relative to a nearby origin") from None
+        out.append(r)
+    return out
+
+
 def _poly_fields(polygons: Any) -> dict:
     if polygons is None or len(polygons) == 0:
         return {}
     from uavjax.polygons import pack
 
-    xy, n, rho = pack(polygons)
+    xy, n, rho = pack(covering_polygons(polygons))
     return {"poly_xy": jnp.asarray(xy), "poly_n": jnp.asarray(n, jnp.float32), "poly_rho": jnp.asarray(rho)}
 
 

@@ -73,7 +73,7 @@ ZONE_GROWTH_M = CHORD_TOLERANCE_M + 0.05
 def _grown(ring: np.ndarray, d: float) -> np.ndarray:
     """The closed ring ``ring`` offset outwards by ``d`` (its edges moved out in parallel,
     corners mitred: a convex corner stays one vertex, so the ring keeps its size)."""
-    from shapely.geometry import Polygon
+    Polygon = require("shapely.geometry", "growing a polygon zone").Polygon
 
     grown = Polygon(ring).buffer(d, join_style="mitre", mitre_limit=10.0)
     return np.asarray(grown.exterior.coords, np.float64)
