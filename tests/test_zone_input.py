@@ -402,3 +402,12 @@ def test_exported_zones_keep_their_names(tmp_path):
     E.export(path, sc, tmp_path / "out", formats=("geojson",), force=True)
     feats = json.loads((tmp_path / "out" / "path.geojson").read_text())["features"]
     assert [f["properties"]["name"] for f in feats[1:]] == ["stadium", "no-fly zone 1", "R-4009 quarry"]
+
+
+def test_a_zones_file_with_a_byte_order_mark_is_read(tmp_path):
+    """The scenario file's BOM was read, the zones file's refused as invalid JSON."""
+    ring = [[-84.30, 36.55], [-84.28, 36.55], [-84.28, 36.57], [-84.30, 36.57], [-84.30, 36.55]]
+    plain = mission(tmp_path, polygon_fc(ring))
+    sc_plain = scenarios.load(plain)
+    (tmp_path / "z.geojson").write_bytes(b"\xef\xbb\xbf" + polygon_fc(ring).encode())
+    assert scenarios.equal(scenarios.load(plain), sc_plain)

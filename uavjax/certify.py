@@ -439,7 +439,8 @@ def certify(paths: Any, scenario: Scenario, tolerance: float | None = None) -> C
     Not jittable (the work adapts to the paths); call it on results.
     """
     p64, batch = _as_paths(paths)
-    if tolerance is not None and (isinstance(tolerance, (bool, str)) or not float(tolerance) >= 0):
+    if tolerance is not None and (isinstance(tolerance, (bool, np.bool_, str)) or np.ndim(tolerance) != 0
+                                  or not float(tolerance) >= 0):
         raise ValueError(f"certify: tolerance must be a number >= 0, got {tolerance!r}")
     # each path's own (B,); the largest is the one reported
     tol = (TOLERANCE * _scale(scenario, p64) if tolerance is None

@@ -144,7 +144,8 @@ def _read_json(path: Any, fail: Callable[[str, str], Exception]) -> Any:
     except OSError as e:
         raise fail("zones_file", f"cannot read {str(path)!r} ({e.strerror or e})") from None
     try:
-        text = raw.decode("utf-8")
+        # RFC 7946 forbids a byte-order mark, but readers "MAY ignore" one: Windows tools write it
+        text = raw.decode("utf-8-sig")
     except UnicodeDecodeError as e:  # RFC 7946 (section 11) requires UTF-8
         raise fail("zones_file", f"{str(path)!r} is not UTF-8 text (byte 0x{raw[e.start]:02x} at offset "
                                  f"{e.start}); GeoJSON must be UTF-8 (RFC 7946)") from None
