@@ -384,3 +384,17 @@ def test_an_untagged_void_in_a_scaled_band_is_still_a_void(tmp_path):
     doc = base_doc(terrain={"type": "geotiff", "file": "dem.tif", "resolution": res})
     with pytest.raises(ScenarioError, match=r"cells of raw value -32768 \(height -3276.8\) .*\(a void marker\)"):
         scenarios.load(write_doc(tmp_path, doc))
+
+
+def test_an_untagged_minus_9999_is_a_void(tmp_path):
+    """-9999 (ESRI grids' no-data value) lies above the deepest ocean, so an untagged one read
+    as a 10 km hole in the ground."""
+    fr = frame(ORIGIN, "km")
+    res = 0.1
+    xs = np.arange(-1.0, 10.0 + 1e-9, res)
+    z = np.full((xs.size, xs.size), 450.0)
+    z[40, 50] = -9999.0
+    t = from_origin((xs[0] - res / 2) * 1000, (xs[-1] + res / 2) * 1000, res * 1000, res * 1000)
+    write_tif(tmp_path / "dem.tif", z, t, fr.crs)
+    with pytest.raises(ScenarioError, match=r"1 cells of height -9999 .* a usual no-data value"):
+        scenarios.load(write_doc(tmp_path, base_doc(terrain={"type": "geotiff", "file": "dem.tif", "resolution": res})))

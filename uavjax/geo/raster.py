@@ -147,6 +147,10 @@ MAX_WINDOW_PIXELS = 64_000_000
 #: Heights below this (metres) are no ground: the deepest ocean is about -11 000 m, while
 #: SRTM and many DEMs mark voids with -32768 (or -9999 ... -32767) without a nodata tag.
 VOID_BELOW_M = -12_000.0
+#: Raw values that tools write for "no data" without always tagging it (ESRI grids' -9999,
+#: SRTM's -32768, ...): an untagged cell holding one exactly is a void, not ground, even where
+#: it would read as a plausible depth (-9999 m lies above the deepest ocean).
+VOID_MARKERS = (-9999.0, -99999.0, -32767.0, -32768.0)
 
 
 def _target_grid(src: Any, frame: LocalFrame, lower: Any, upper: Any, resolution, margin,
@@ -230,14 +234,15 @@ def _read_window(src: Any, frame: LocalFrame, target: tuple, unit_m: float, path
     dtype = np.dtype(src.dtypes[0])
     if np.issubdtype(dtype, np.signedinteger):
         deep |= raw == np.iinfo(dtype).min
+    deep |= np.isin(raw, VOID_MARKERS)
     if deep.any():
         v = float(raw[deep][0])
         tag = "no nodata tag" if src.nodata is None else f"nodata tagged as {src.nodata:g}, not this"
         what = (f"height {v:g}" if (scale, offset) == (1.0, 0.0)
                 else f"raw value {v:g} (height {float(band[deep][0]):g})")
         raise fail("terrain.file", f"GeoTIFF {str(path)!r} has {int(deep.sum())} cells of {what} "
-                   f"under the mission box, below {VOID_BELOW_M:g} m (deeper than any ocean) or the "
-                   f"band type's least value (a void marker) and {tag}; tag it "
+                   f"under the mission box, below {VOID_BELOW_M:g} m (deeper than any ocean), the "
+                   f"band type's least value or a usual no-data value (a void marker) and {tag}; tag it "
                    f"(gdal_edit.py -a_nodata {v:g} FILE) and give terrain.nodata")
     t = src.transform  # the window's transform: the file's, shifted to pixel (c0, r0)
     wt = type(t)(t.a, t.b, t.c + t.a * c0 + t.b * r0, t.d, t.e, t.f + t.d * c0 + t.e * r0)
