@@ -135,14 +135,21 @@ def test_geotiff_reads_a_window_only(tmp_path, monkeypatch):
     assert max(w.width * w.height for w in seen) < 0.02 * xs.size**2
 
 
-def test_geotiff_nodata_error_or_fill(tmp_path):
+def _one_cell_of_minus_9999(tmp_path, nodata=None) -> float:
+    """``dem.tif``: level ground at 450 m, 0.1 km pixels, one cell of -9999 (tagged as nodata
+    when ``nodata`` is given); returns the pixel size."""
     fr = frame(ORIGIN, "km")
     res = 0.1
     xs = np.arange(-1.0, 10.0 + 1e-9, res)
     z = np.full((xs.size, xs.size), 450.0)
     z[40, 50] = -9999.0
     t = from_origin((xs[0] - res / 2) * 1000, (xs[-1] + res / 2) * 1000, res * 1000, res * 1000)
-    write_tif(tmp_path / "dem.tif", z, t, fr.crs, nodata=-9999.0)
+    write_tif(tmp_path / "dem.tif", z, t, fr.crs, nodata=nodata)
+    return res
+
+
+def test_geotiff_nodata_error_or_fill(tmp_path):
+    res = _one_cell_of_minus_9999(tmp_path, nodata=-9999.0)
     with pytest.raises(ScenarioError, match=r"terrain.nodata: .* 1 nodata cells|terrain.nodata: .*nodata cells") as e:
         scenarios.load(write_doc(tmp_path, base_doc(terrain={"type": "geotiff", "file": "dem.tif", "resolution": res})))
     assert "\n" not in str(e.value)
@@ -389,12 +396,6 @@ def test_an_untagged_void_in_a_scaled_band_is_still_a_void(tmp_path):
 def test_an_untagged_minus_9999_is_a_void(tmp_path):
     """-9999 (ESRI grids' no-data value) lies above the deepest ocean, so an untagged one read
     as a 10 km hole in the ground."""
-    fr = frame(ORIGIN, "km")
-    res = 0.1
-    xs = np.arange(-1.0, 10.0 + 1e-9, res)
-    z = np.full((xs.size, xs.size), 450.0)
-    z[40, 50] = -9999.0
-    t = from_origin((xs[0] - res / 2) * 1000, (xs[-1] + res / 2) * 1000, res * 1000, res * 1000)
-    write_tif(tmp_path / "dem.tif", z, t, fr.crs)
+    res = _one_cell_of_minus_9999(tmp_path)
     with pytest.raises(ScenarioError, match=r"1 cells of height -9999 .* a usual no-data value"):
         scenarios.load(write_doc(tmp_path, base_doc(terrain={"type": "geotiff", "file": "dem.tif", "resolution": res})))

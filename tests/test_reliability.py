@@ -333,15 +333,22 @@ def test_out_folder_with_a_corrupt_record_is_not_taken_for_a_run(tmp_path):
     assert (tmp_path / "run" / "settings.json").read_text() == "{"
 
 
-def test_out_run_folder_holding_a_file_of_the_users_is_refused(tmp_path):
-    """A run replaces its folder whole: a file the earlier run did not write (listed in its
-    record) was deleted with it, silently."""
-    run = tmp_path / "run"
+def _finished_run_folder(run) -> dict:
+    """``run``: a finished run's folder by hand, its record listing the one file it wrote
+    (``summary.json``); returns the record."""
     run.mkdir()
     record = {"argv": ["scenario2"], "out": str(run), "scenario": "scenario2",
               "scenario_fingerprint": "x", "files": ["summary.json"]}
     (run / "settings.json").write_text(json.dumps(record))
     (run / "summary.json").write_text("{}")
+    return record
+
+
+def test_out_run_folder_holding_a_file_of_the_users_is_refused(tmp_path):
+    """A run replaces its folder whole: a file the earlier run did not write (listed in its
+    record) was deleted with it, silently."""
+    run = tmp_path / "run"
+    _finished_run_folder(run)
     (run / "myfile.txt").write_text("mine")
     before = tree_digest(run)
     rc, _, err = main("scenario2", *TINY, "--out", run)
@@ -771,11 +778,7 @@ def test_a_file_put_into_out_during_a_run_survives_it(tmp_path):
     from uavjax.run_folder import FolderError, RunFolder
 
     out = tmp_path / "run"
-    out.mkdir()
-    record = {"argv": ["scenario2"], "out": str(out), "scenario": "scenario2",
-              "scenario_fingerprint": "x", "files": ["summary.json"]}
-    (out / "settings.json").write_text(json.dumps(record))
-    (out / "summary.json").write_text("{}")
+    record = _finished_run_folder(out)
     folder = RunFolder.for_new_run(str(out))
     folder.start(record)
     with open(os.path.join(folder.partial, "summary.json"), "w") as fh:  # the new run's results
