@@ -514,27 +514,25 @@ def _check_grid_meets_box(f: _File, g: GridTerrain, lower, upper, geo: _GeoInput
                                  f"{frame_note}")
 
 
-def _read_zones(f: _File, doc: dict) -> list[tuple[float, float, float]]:
+def _read_zones(f: _File, doc: dict) -> tuple[list[tuple[float, float, float]], list[str]]:
+    """The ``[[zones]]`` circles and their names ("" for one without)."""
     zl = doc.get("zones", [])
     if not isinstance(zl, list):
         raise f.fail("zones", f"must be an array of tables [[zones]], got {_tname(zl)}")
-    zones = []
+    zones, names = [], []
     for i, z in enumerate(zl):
         fld = f"zones[{i}]"
         z = f.table(z, fld, "zone")
         zones.append((f.number(z["x"], f"{fld}.x"), f.number(z["y"], f"{fld}.y"),
                       f.number(z["r"], f"{fld}.r", lo=0, lo_open=True)))
-    return zones
+        names.append(f.string(z.get("name", ""), f"{fld}.name"))
+    return zones, names
 
 
-def _zone_names(f: _File, doc: dict, geo: _GeoInput) -> dict:
-    """What the exports call the zones: a ``[[zones]]``'s ``name``, then the zones file's
+def _zone_names(names: list[str], geo: _GeoInput) -> dict:
+    """What the exports call the zones: the ``[[zones]]``' ``names``, then the zones file's
     features' names; "" for a zone without one (numbered in the exports), and no names at
     all for a file that gives none, so that it stays equal to the same map built in code."""
-    names = []
-    for i, z in enumerate(doc.get("zones", [])):
-        name = z.get("name", "") if isinstance(z, dict) else ""
-        names.append(f.string(name, f"zones[{i}].name"))
     zs = geo.zoneset
     circles = tuple(names) + tuple(zs.circle_names if zs is not None else ())
     polygons = tuple(zs.polygon_names if zs is not None else ())
@@ -614,7 +612,7 @@ def load(path: Any) -> Scenario:
     s = _read_header(f, doc, p)
     s.update(_read_path_and_box(f, doc))
     s.update(_read_limits(f, doc))
-    zones = _read_zones(f, doc)
+    zones, zone_names = _read_zones(f, doc)
     # Geographic input (the optional geo extra): convert to the local frame, read GeoTIFF
     # terrain and GeoJSON zones there.
     geo = _GeoInput(f, doc, p, s["origin"], s["units"])
@@ -633,4 +631,4 @@ def load(path: Any) -> Scenario:
     if s["constraint_model"] == "safe" and (s["n_waypoints"] - 1) * s["l_max"] < span:
         raise f.fail("limits.l_max", f"{s['n_waypoints'] - 1} legs of at most {s['l_max']:g} cannot span the {span:.6g} from start to end (raise l_max or path.n_waypoints)")
     polygons = geo.zoneset.polygons if geo.zoneset is not None else ()
-    return make(terrain=ter, zones=zones, polygons=polygons, **s, **_zone_names(f, doc, geo))
+    return make(terrain=ter, zones=zones, polygons=polygons, **s, **_zone_names(zone_names, geo))
