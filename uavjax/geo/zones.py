@@ -48,12 +48,11 @@ class ZoneSet:
     ``(n, 2)`` float64 arrays, counter-clockwise, not closed), local frame, scenario units;
     ``names`` of the polygons (the feature's ``name`` property or ``feature <i>``)."""
 
-    def __init__(self, circles: list, polygons: list, names: list, circle_names: list | None = None,
-                 polygon_names: list | None = None) -> None:
+    def __init__(self, circles: list, polygons: list, names: list, circle_names: list,
+                 polygon_names: list) -> None:
         self.circles, self.polygons, self.names = circles, polygons, names
         # what the exports call them: the feature's name property ("" without one)
-        self.circle_names = list(circle_names) if circle_names is not None else [""] * len(circles)
-        self.polygon_names = list(polygon_names) if polygon_names is not None else [""] * len(polygons)
+        self.circle_names, self.polygon_names = circle_names, polygon_names
 
 
 #: Largest distance (metres) between a zone's true edge and the ring the model is given. 0.5 m
