@@ -325,11 +325,11 @@ def test_killed_run_resumes_to_the_uninterrupted_result(tmp_path):
     an uninterrupted sweep; nothing temporary is left and OUT.partial is gone. Both sweeps are
     split over two CPU devices (one run each), so the sharded checkpoint is what is resumed;
     a resume that asks for another device count is refused."""
-    # 200 generations in chunks of 10: after the first checkpoint 19 chunks remain (seconds of
-    # work even on an idle machine), so the kill, polled every 10 ms, lands mid-sweep.
-    gens = 200
+    # 60 generations in chunks of 3: after the first checkpoint 19 chunks remain (a second or
+    # more of work even on an idle machine), so the kill, polled every 10 ms, lands mid-sweep.
+    gens = 60
     args = ["scenario1", "--runs", "2", "--generations", str(gens), "--pop-size", "16", "--quiet",
-            "--no-plot", "--chunk", "10", "--seed", "3", "--cpu-devices", "2"]
+            "--no-plot", "--chunk", "3", "--seed", "3", "--cpu-devices", "2"]
     cpu = {"JAX_PLATFORMS": "cpu"}  # --cpu-devices splits the runs where JAX runs on the CPU
     full = tmp_path / "full"
     proc = cli(*args, "--out", full, env=cpu)

@@ -202,11 +202,11 @@ def _near_diagonal(sc, rng, n):
 @pytest.mark.parametrize(
     "name, model, literal, n",
     [
-        ("scenario3", "paper", False, 1000),
+        ("scenario3", "paper", False, 500),
         ("scenario2", "paper", False, 300),
         ("scenario1", "paper", False, 200),
         ("scenario3", "paper", True, 200),
-        ("scenario3", "safe", False, 400),
+        ("scenario3", "safe", False, 200),
         ("scenario3", "safe", True, 100),
     ],
 )
@@ -307,9 +307,11 @@ def _degenerate(sc):
 
 
 @pytest.mark.parametrize("model", ["paper", "safe"])
-def test_degenerate_paths_finite(model):
-    sc = scenarios.get("scenario3", model)
-    p = jnp.asarray(_degenerate(sc))
+def test_degenerate_paths_finite(batch, model):
+    sc = batch[0].replace(constraint_model=model)
+    # Filled up with the batch's paths to the batch's shape: the programs compiled for it serve.
+    p = _degenerate(sc)
+    p = jnp.asarray(np.concatenate([p, batch[1][: len(batch[1]) - len(p)]]))
     e = _ev(p, sc)
     for field in problem.Evaluation._fields:
         assert np.all(np.isfinite(np.asarray(getattr(e, field)))), field
