@@ -49,6 +49,56 @@ def test_the_algorithms_own_rules_rank_nan_last():
         assert np.asarray(bad).tolist() == [True, False]
 
 
+def test_an_infinite_objective_is_a_member_it_cannot_evaluate():
+    def inf_objective(x):
+        return jnp.stack([x[0], jnp.where(x[0] > 0.5, jnp.inf, 1.0 - x[0])]), jnp.zeros(0)
+
+    pop = uavjax.Problem(inf_objective, [0.0], [1.0]).evaluate(jnp.asarray([[0.2], [0.7]]))
+    assert np.asarray(pop.cv).tolist() == [0.0, np.inf]
+
+
+def test_cmoea_ms_normalises_over_finite_values():
+    # One infinite violation made every column maximum infinite, so every finite violation
+    # read as 0 (satisfied); now the maximum is the finite ones' and inf counts as NaN does.
+    cv = np.asarray(cmoea_ms.normalised_cv(jnp.asarray([[jnp.inf], [2.0], [1.0], [-1.0]])))
+    np.testing.assert_array_equal(cv, [2.0, 1.0, 0.5, 0.0])
+    marked = cmoea_ms.normalised_cv(jnp.asarray([[0.0], [1.0]]), jnp.asarray([True, False]))
+    np.testing.assert_array_equal(np.asarray(marked), [2.0, 1.0])
+    # An infinite objective made every normalised objective NaN. Now the range is the finite
+    # members', and the member beyond it (at 2) is no near neighbour of any: their densities
+    # are what they are without it.
+    f = jnp.asarray([[0.0, 1.0], [0.5, 0.5], [1.0, 0.0], [0.3, 0.9]])
+    d = np.asarray(cmoea_ms.shift_density(jnp.concatenate([f, jnp.asarray([[jnp.inf, 0.2]])])))
+    assert np.all(np.isfinite(d))
+    np.testing.assert_array_equal(d[:4], np.asarray(cmoea_ms.shift_density(f)))
+
+
+def _undefined_half(bad_g=None, bad_f=None):
+    """5-D ZDT1, feasible iff x0 + x1 >= 0.9; below x0 = 0.5 the constraint or the objectives
+    are ``bad_g`` / ``bad_f``."""
+    def ev(x):
+        h = 1 + 9 * jnp.mean(x[1:])
+        f = jnp.stack([x[0], h * (1 - jnp.sqrt(x[0] / h))])
+        g = (0.9 - x[0] - x[1])[None]
+        g = g if bad_g is None else jnp.where(x[0] < 0.5, bad_g, g)
+        f = f if bad_f is None else jnp.where(x[0] < 0.5, bad_f, f)
+        return f, g
+    return uavjax.Problem(ev, [0.0] * 5, [1.0] * 5)
+
+
+@pytest.mark.parametrize("algorithm, kw", [
+    ("cmoea-ms", dict(bad_g=jnp.inf)),  # was 11 of 16 members cv = inf, 2 feasible
+    ("cmoea-ms", dict(bad_f=jnp.inf)),  # was 5 of 16 with f = (inf, inf) kept, "feasible"
+    ("pps", dict(bad_g=jnp.nan)),  # the push stage let NaN members replace: 14 of 16 kept
+])
+def test_members_it_cannot_evaluate_do_not_survive(algorithm, kw):
+    r = uavjax.optimize(_undefined_half(**kw), algorithm=algorithm, pop_size=16, generations=15,
+                        runs=1, seed=0)
+    assert np.all(np.isfinite(r.cv)) and np.all(np.isfinite(r.objectives))
+    if algorithm == "cmoea-ms":  # the constraint is easy: CMOEA-MS ends all feasible
+        assert np.all(r.cv == 0.0)
+
+
 @pytest.mark.parametrize("fn", [_nan_objective, _nan_constraint], ids=["objective", "constraint"])
 def test_nsga2_drops_members_it_cannot_evaluate(fn):
     r = uavjax.optimize(uavjax.Problem(fn, [0.0], [1.0]), algorithm="nsga2", pop_size=16,
@@ -70,9 +120,11 @@ def _two_objectives(x):
     (["a"], ["b"], "Problem lower: must be an array of numbers"),
     (None, None, "Problem lower: must be an array of numbers, got None"),  # was "shapes ()"
     ([0.0], None, "Problem upper: must be an array of numbers, got None"),
+    ([0.0, 0.0], [1.0, 1e39], "Problem upper[1]: must be a finite float32 number, got 1e+39 (beyond"),
+    ([np.inf], [1.0], "Problem lower[0]: must be a finite float32 number, got inf"),  # was unnamed
 ])
 def test_problem_bounds_one_clear_line(lower, upper, needle):
-    with pytest.raises(ValueError, match=needle):
+    with pytest.raises(ValueError, match=re.escape(needle)):
         uavjax.Problem(_two_objectives, lower, upper)
 
 

@@ -52,7 +52,15 @@ import jax.numpy as jnp
 
 from uavjax.engine import operators
 from uavjax.engine import options as opts
-from uavjax.engine.core import Algorithm, Population, Problem, VariationContext, concat, take
+from uavjax.engine.core import (
+    Algorithm,
+    Population,
+    Problem,
+    VariationContext,
+    concat,
+    take,
+    unevaluated,
+)
 from uavjax.engine.order import kth_smallest
 
 
@@ -72,26 +80,51 @@ class CMOEAMSState(NamedTuple):
     stage: jax.Array
 
 
-def normalised_cv(g: jax.Array) -> jax.Array:
-    """PlatEMO ``CalCV`` of CMOEA-MS: ``mean_c max(g_c, 0) / max_k max(g_kc, 0)``."""
+def normalised_cv(g: jax.Array, unevaluable: jax.Array | None = None) -> jax.Array:
+    """PlatEMO ``CalCV`` of CMOEA-MS: ``mean_c max(g_c, 0) / max_k max(g_kc, 0)``.
+
+    A violation that is not finite (NaN: the problem could not evaluate the member; ``+inf``)
+    counts as twice the largest finite one, worse than any finite violation (at most 1), and
+    the column maxima are taken over the finite ones, so that one infinite violation does not
+    make every other look satisfied. A member marked in ``unevaluable`` (``(N,)`` bool) gets
+    at least 2, whatever its constraints."""
     if g.shape[1] == 0:
-        return jnp.zeros((g.shape[0],), jnp.float32)
-    gp = jnp.maximum(g, 0.0)
-    nan = jnp.isnan(g)
-    cmax = jnp.max(jnp.where(nan, 0.0, gp), axis=0)
-    safe = jnp.where(cmax > 0, cmax, 1.0)
-    ratio = jnp.where(cmax > 0, gp / safe, 0.0)
-    # NaN (a member the problem could not evaluate) counts as twice the largest violation,
-    # worse than any member it could (at most 1), and finite, so that densities stay finite.
-    return jnp.mean(jnp.where(nan, 2.0, ratio), axis=1)
+        cv = jnp.zeros((g.shape[0],), jnp.float32)
+    else:
+        gp = jnp.maximum(g, 0.0)
+        finite = jnp.isfinite(gp)
+        cmax = jnp.max(jnp.where(finite, gp, 0.0), axis=0)
+        safe = jnp.where(cmax > 0, cmax, 1.0)
+        ratio = jnp.where(cmax > 0, gp / safe, 0.0)
+        cv = jnp.mean(jnp.where(finite, ratio, 2.0), axis=1)
+    return cv if unevaluable is None else jnp.where(unevaluable, jnp.maximum(cv, 2.0), cv)
+
+
+def finite_objectives(F: jax.Array) -> jax.Array:
+    """``F`` with every non-finite entry (a member the problem could not evaluate) replaced by
+    a finite value beyond its column's finite range (``max + (max - min) + 1``), so that
+    normalisations, densities and cosine distances stay finite and such a member stays worse
+    than every other in that objective."""
+    ok = jnp.isfinite(F)
+    hi = jnp.max(jnp.where(ok, F, -jnp.inf), axis=0)
+    lo = jnp.min(jnp.where(ok, F, jnp.inf), axis=0)
+    hi, lo = jnp.where(jnp.isfinite(hi), hi, 0.0), jnp.where(jnp.isfinite(lo), lo, 0.0)
+    beyond = hi + (hi - lo) + 1.0
+    return jnp.where(ok, F, jnp.where(jnp.isfinite(beyond), beyond, hi))
 
 
 def shift_density(F: jax.Array) -> jax.Array:
     """Shift-based density estimation, PlatEMO ``CalSDE``: ``1 / (d_k + 2)`` (see module doc)."""
     n = F.shape[0]
-    fmin, fmax = jnp.min(F, axis=0), jnp.max(F, axis=0)
+    # The range is the finite members'; a non-finite objective (a member the problem could not
+    # evaluate) lies beyond it, at 2, so that every other member is shifted onto it there.
+    ok = jnp.isfinite(F)
+    fmin = jnp.min(jnp.where(ok, F, jnp.inf), axis=0)
+    fmax = jnp.max(jnp.where(ok, F, -jnp.inf), axis=0)
     rng = fmax - fmin
-    Fn = jnp.where(rng > 0, (F - fmin) / jnp.where(rng > 0, rng, 1.0), 0.0)
+    has = rng > 0  # False also for a column without two distinct finite values
+    Fn = jnp.where(has, (F - fmin) / jnp.where(has, rng, 1.0), 0.0)
+    Fn = jnp.where(ok, Fn, 2.0)
     # shifted[i, j] = member j shifted towards i: max(f_j, f_i) per objective.
     shifted = jnp.maximum(Fn[None, :, :], Fn[:, None, :])
     diff = shifted - Fn[:, None, :]
@@ -241,7 +274,8 @@ def environmental_selection(fitness: jax.Array, F: jax.Array, n_keep: int) -> ja
 
 def _stage1_fitness(pop: Population) -> jax.Array:
     """SPEA2 fitness on ``(SDE, CV')``: stage 1's objective optimisation."""
-    return spea2_fitness(jnp.stack([shift_density(pop.f), normalised_cv(pop.g)], axis=1))
+    cvn = normalised_cv(pop.g, unevaluated(pop.f, pop.g))
+    return spea2_fitness(jnp.stack([shift_density(pop.f), cvn], axis=1))
 
 
 def _ga_offspring(problem: Problem, n: int, eta_c: float, eta_m: float):
@@ -312,10 +346,11 @@ def make_cmoea_ms(
             x = problem.clip(variation(key, state.pop, ctx))
         q = concat(state.pop, problem.evaluate(x, data))
         t = state.t + 1
-        cvn = normalised_cv(q.g)
+        cvn = normalised_cv(q.g, unevaluated(q.f, q.g))
         stage2 = (jnp.mean((cvn <= 0.0).astype(jnp.float32)) > lam) & (t + 1 >= 0.1 * generations)
-        fit = jnp.where(stage2, spea2_fitness(q.f, cvn), stage1_fitness(q))
-        idx = environmental_selection(fit, q.f, n)
+        f = finite_objectives(q.f)
+        fit = jnp.where(stage2, spea2_fitness(f, cvn), stage1_fitness(q))
+        idx = environmental_selection(fit, f, n)
         return CMOEAMSState(pop=take(q, idx), fitness=fit[idx], t=t,
                             stage=jnp.where(stage2, 2, 1).astype(jnp.int32))
 

@@ -50,19 +50,30 @@ def concat(a: Population, b: Population) -> Population:
     return jax.tree_util.tree_map(lambda u, v: jnp.concatenate([u, v], axis=0), a, b)
 
 
+def unevaluated(f: jax.Array, g: jax.Array) -> jax.Array:
+    """``(N,)`` bool: the members the problem could not evaluate, whose objectives hold NaN or
+    an infinity, or whose constraints hold NaN. They are infeasible (``cv = inf``) and the
+    worst of all: no comparison with NaN could rank or remove them, and an infinite objective
+    would break every normalisation of the objectives. (An infinite violation ``g = +inf`` is
+    an evaluation: ``cv`` is then ``inf`` by its sum.)"""
+    return jnp.any(~jnp.isfinite(f), axis=-1) | jnp.any(jnp.isnan(g), axis=-1)
+
+
 def violation(g: jax.Array) -> jax.Array:
     """``CV = sum(max(g, 0))`` over the last axis."""
     return jnp.sum(jnp.maximum(g, 0.0), axis=-1)
 
 
 def _bound(label: str, value: Any) -> np.ndarray:
-    """A bound as float32, or a ValueError naming it."""
+    """A bound as float64 (checked, then cast to float32, by the caller), or a ValueError
+    naming it."""
     if value is None:  # NumPy would make it a 0-d NaN, reported as a shape
         raise ValueError(f"Problem {label}: must be an array of numbers, got None")
     try:
-        return np.asarray(value, dtype=np.float32)
+        wide = np.asarray(value, dtype=np.float64)
     except (TypeError, ValueError):
         raise ValueError(f"Problem {label}: must be an array of numbers, got {str(value)[:60]}") from None
+    return wide
 
 
 class Problem:
@@ -72,8 +83,9 @@ class Problem:
       evaluate: maps one decision vector ``x (D,)`` to ``(f (M,), g (G,))`` or
         ``(f, g, aux)``; must be jittable and vmappable. ``g <= 0`` is feasible. A problem
         without constraints returns ``g`` of shape ``(0,)``. A member whose ``f`` or ``g``
-        holds NaN (``evaluate`` undefined there) gets ``cv = inf``: infeasible, and ranked
-        below every member the problem could evaluate, in every algorithm. With ``data``
+        holds NaN (``evaluate`` undefined there), or whose ``f`` holds an infinity, gets
+        ``cv = inf``: infeasible, and ranked below every member the problem could evaluate,
+        in every algorithm. With ``data``
         given it is called as ``evaluate(x, data)``.
       lower, upper: box bounds ``(D,)``.
       name: optional label.
@@ -99,8 +111,14 @@ class Problem:
             )
         if lower.size == 0:
             raise ValueError("Problem needs at least one decision variable")
-        if not (np.all(np.isfinite(lower)) and np.all(np.isfinite(upper))):
-            raise ValueError("Problem bounds must be finite")
+        for label, b in (("lower", lower), ("upper", upper)):
+            bad = ~(np.abs(b) <= np.finfo(np.float32).max)  # NaN, inf, or inf in float32
+            if np.any(bad):
+                i = int(np.argmax(bad))
+                raise ValueError(f"Problem {label}[{i}]: must be a finite float32 number, got "
+                                 f"{b[i]:g}" + (" (beyond float32's range, 3.4e38)"
+                                                if np.isfinite(b[i]) else ""))
+        lower, upper = lower.astype(np.float32), upper.astype(np.float32)
         if np.any(lower > upper):
             bad = int(np.argmax(lower > upper))
             raise ValueError(f"Problem bounds: lower[{bad}] = {lower[bad]} > upper[{bad}] = {upper[bad]}")
@@ -169,10 +187,7 @@ class Problem:
         f = jnp.asarray(out[0], jnp.float32)
         g = jnp.asarray(out[1], jnp.float32)
         aux = out[2] if self.has_aux else None
-        # A member whose objectives or constraints hold NaN (evaluate undefined there) is
-        # infeasible and the worst of all: no NaN comparison could rank or remove it.
-        broken = jnp.any(jnp.isnan(f), axis=-1) | jnp.any(jnp.isnan(g), axis=-1)
-        cv = jnp.where(broken, jnp.inf, violation(g))
+        cv = jnp.where(unevaluated(f, g), jnp.inf, violation(g))
         return Population(x=x, f=f, g=g, cv=cv, aux=aux)
 
     def clip(self, x: jax.Array) -> jax.Array:

@@ -67,7 +67,15 @@ import numpy as np
 from uavjax.engine import operators, sorting
 from uavjax.engine import options as opts
 from uavjax.engine.constraints import ConstraintHandler, pps, pps_params
-from uavjax.engine.core import Algorithm, Population, Problem, VariationContext, concat, take
+from uavjax.engine.core import (
+    Algorithm,
+    Population,
+    Problem,
+    VariationContext,
+    concat,
+    take,
+    unevaluated,
+)
 from uavjax.engine.refpoints import das_dennis
 
 #: PlatEMO ``PPS.m``'s push-pull settings (the keyword arguments of :func:`pps_params`).
@@ -164,8 +172,10 @@ def _replaced(pop: Population, off: Population, p, w, z, stage, in_pool, nr: int
     improved epsilon rule with the handler's ``eps``.
     """
     push, eps = stage
-    g_old = tchebycheff(pop.f[p], w, z)
-    g_new = tchebycheff(off.f, w, z)
+    # A member the problem could not evaluate (a NaN constraint beside finite objectives
+    # too) never replaces one it could, not even in the push stage, which ignores violations.
+    g_old = jnp.where(unevaluated(pop.f[p], pop.g[p]), jnp.inf, tchebycheff(pop.f[p], w, z))
+    g_new = jnp.where(unevaluated(off.f, off.g), jnp.inf, tchebycheff(off.f, w, z))
     cv_old, cv_new = pop.cv[p], off.cv[0]
     better = g_old >= g_new
     pull = (better & (((cv_old <= eps) & (cv_new <= eps)) | (cv_old == cv_new))) | (cv_new < cv_old)
@@ -307,8 +317,9 @@ def make_pps(
 
     Args:
       problem: the problem.
-      pop_size: requested ``N``; the population has as many members as Das-Dennis weight
-        vectors ``<= pop_size`` (PlatEMO ``UniformPoint``; exactly ``pop_size`` for ``M = 2``).
+      pop_size: requested ``N`` (at least the number of objectives ``M >= 2``); the
+        population has as many members as Das-Dennis weight vectors ``<= pop_size`` (PlatEMO
+        ``UniformPoint``; exactly ``pop_size`` for ``M = 2``).
       generations: ``T_max`` (sets ``T_c = tc_ratio T_max`` of the default handler).
       T: neighbourhood size (default ``ceil(N / 10)``, at least 2).
       nr: most subproblems one offspring may replace.
@@ -328,10 +339,17 @@ def make_pps(
     """
     opts.check(dict(T=T, nr=nr, neighbour_prob=neighbour_prob, F=F, CR=CR, eta_m=eta_m,
                     pm_prob=pm_prob, batched=batched, dedupe_archive=dedupe_archive), _RULES)
-    W, _ = das_dennis(int(pop_size), problem.n_obj)
+    m = problem.n_obj
+    if m < 2:  # one weight vector whatever the population: no decomposition to make
+        raise opts.OptionError(f"needs at least 2 objectives (MOEA/D decomposes the front), the "
+                               f"problem has {m}")
+    if int(pop_size) < m:  # Das-Dennis gives at least the m corners
+        raise opts.OptionError(f"pop_size must be at least the number of objectives ({m}) for "
+                               f"its weight vectors, got {pop_size}")
+    W, _ = das_dennis(int(pop_size), m)
     n = int(W.shape[0])
     if n < 3:
-        raise ValueError(f"make_pps needs at least 3 weight vectors, got {n} for pop_size={pop_size}")
+        raise opts.OptionError(f"needs at least 3 weight vectors, got {n} for pop_size={pop_size}")
     T = max(2, math.ceil(n / 10)) if T is None else int(T)
     if not 2 <= T <= n:  # n is known only now: the option's rule checked the rest
         raise opts.OptionError(f"option T: must be an integer in [2, {n}] (the population), got {T}")
