@@ -64,7 +64,7 @@ def test_progress_called_every_generation(alg):
     run_algorithm(alg, GENS, runs=3, seed=1, chunk=5, progress=lambda d, t: seen.append((d, t)))
     jax.effects_barrier()
     assert sorted(d for d, _ in seen) == list(range(1, GENS + 1))
-    assert all(t == GENS for _, t in seen)
+    assert all(t == GENS and type(t) is int for _, t in seen)  # was a 0-d array
 
 
 def test_interrupted_then_resumed_equals_uninterrupted(alg, sweep, tmp_path):
@@ -92,6 +92,48 @@ def test_resume_refuses_other_settings(alg, tmp_path):
     run_algorithm(alg, GENS, runs=3, seed=1, chunk=5, checkpoint_dir=str(tmp_path))
     with pytest.raises(ValueError, match="other settings"):
         run_algorithm(alg, GENS, runs=3, seed=2, chunk=5, checkpoint_dir=str(tmp_path), resume=True)
+
+
+def test_resume_refuses_other_keys_and_records_them(alg, tmp_path):
+    # Explicit keys stand in for the seed: a resume with other keys ran, half one sweep and
+    # half another, and the result recorded the unused default seed.
+    run_algorithm(alg, GENS, runs=3, keys=run_keys(7, 3), chunk=5, checkpoint_dir=str(tmp_path))
+    with pytest.raises(ValueError, match=r"differing: keys\)"):
+        run_algorithm(alg, GENS, runs=3, keys=run_keys(8, 3), chunk=5,
+                      checkpoint_dir=str(tmp_path), resume=True)
+    done = run_algorithm(alg, GENS, runs=3, keys=run_keys(7, 3), chunk=5,
+                         checkpoint_dir=str(tmp_path), resume=True)
+    assert done.settings["seed"] is None and len(done.settings["keys"]) == 16
+
+
+def test_resume_refuses_another_hv_reference(alg, tmp_path):
+    # The HV record was not fingerprinted: a resume without it failed with KeyError 'hv', and
+    # one with another reference point mixed two records.
+    run_algorithm(alg, GENS, runs=3, seed=1, chunk=5, checkpoint_dir=str(tmp_path))
+    with pytest.raises(ValueError, match=r"differing: hv_ref\)"):
+        run_algorithm(alg, GENS, runs=3, seed=1, chunk=5, checkpoint_dir=str(tmp_path),
+                      resume=True, hv_ref=[2.0, 2.0])
+
+
+def test_resume_refuses_another_box_or_evaluate(tmp_path):
+    import jax.numpy as jnp
+
+    import uavjax
+
+    def ev(x):
+        return jnp.stack([x[0], 1 - jnp.sqrt(x[0]) + x[1]]), (0.2 - x[0])[None]
+
+    def other(x):  # the same name, other code
+        return jnp.stack([x[0], 1 - jnp.sqrt(x[0]) + 2 * x[1]]), (0.2 - x[0])[None]
+
+    other.__name__ = "ev"
+    kw = dict(algorithm="nsga2", pop_size=8, generations=2, runs=1, seed=1, chunk=1,
+              checkpoint_dir=str(tmp_path))
+    uavjax.optimize(uavjax.Problem(ev, [0, 0], [1, 1]), **kw)
+    for changed in (uavjax.Problem(ev, [0, 0], [0.1, 0.1]), uavjax.Problem(other, [0, 0], [1, 1])):
+        with pytest.raises(ValueError, match=r"differing: problem_fingerprint\)"):
+            uavjax.optimize(changed, resume=True, **kw)
+    uavjax.optimize(uavjax.Problem(ev, [0, 0], [1, 1]), resume=True, **kw)  # the same resumes
 
 
 def _edit_checkpoint(path, edit):

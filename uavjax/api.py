@@ -222,6 +222,34 @@ def as_problem(problem: Any, constraint_model: str | None = None) -> Problem:
     )
 
 
+def problem_fingerprint(prob: Problem) -> str:
+    """A hash of a problem's box and of its ``evaluate``'s code (bytecode, constants, names),
+    so that a checkpoint is not resumed under another box or another function. Values that
+    ``evaluate`` closes over are not seen: what should be checked belongs in ``data``."""
+    h = hashlib.sha256()
+    for bound in (prob.lower, prob.upper):
+        h.update(np.asarray(bound, np.float32).tobytes())
+    fn = getattr(prob, "_evaluate", None)
+    fn = getattr(fn, "func", fn)  # a functools.partial: its function
+    code = getattr(fn, "__code__", None)
+    if code is None:
+        h.update(type(fn).__qualname__.encode())
+    else:
+        _hash_code(h, code)
+    return h.hexdigest()[:16]
+
+
+def _hash_code(h, code) -> None:
+    # Nested functions are code objects among the constants, whose repr holds an address.
+    h.update(code.co_code)
+    h.update(repr((code.co_names, code.co_qualname)).encode())
+    for c in code.co_consts:
+        if hasattr(c, "co_code"):
+            _hash_code(h, c)
+        else:
+            h.update(repr(c).encode())
+
+
 def data_fingerprint(data: Any) -> str | None:
     """A hash of a problem's data (array bytes, shapes, dtypes and static fields; a
     scenario's name left out), or ``None`` without data: a checkpoint made under other data
@@ -317,14 +345,17 @@ def optimize(
       hv_ref: reference point of the per-generation HV record; ``"auto"`` = (3.5, 3.5) for a
         scenario (f2's 3.5 in km: 3500 for a scenario in metres) and none for a generic
         problem; ``None`` = no HV record.
-      progress: ``progress(done, total)`` called every generation from the compiled loop.
+      progress: ``progress(done, total)`` (two ints) called every generation from the
+        compiled loop.
       chunk, checkpoint_dir, resume: advance in chunks, checkpoint after each, resume (the
-        checkpoint records a fingerprint of the problem's data: a resume under changed data
-        is refused).
+        checkpoint records a fingerprint of the settings, the keys, the problem's box, its
+        ``evaluate``'s code and its data: a resume under any other is refused, naming what
+        differs; values ``evaluate`` closes over are not seen, so pass them as ``data``).
       constraint_model: ``"paper"`` or ``"safe"`` for a scenario; planning defaults to
         ``"safe"`` (see :func:`as_problem`).
       keys: explicit per-run keys ``(runs, 2)``, e.g. a slice of
-        ``uavjax.engine.runner.run_keys(seed, total)`` when hosts split one sweep.
+        ``uavjax.engine.runner.run_keys(seed, total)`` when hosts split one sweep; the
+        result's settings then record ``seed = None`` and a hash of the keys.
       init: initial population of a scenario: ``"seeded"`` (default: a few members from
         geometric routes around the zones, :mod:`uavjax.algorithms.seeding`, the rest as the
         paper draws them) or ``"paper"`` (uniform in the box, Shen et al.). A generic
@@ -385,7 +416,8 @@ def _settings(prob: Problem, pop_size: int, options: dict, init: str) -> dict:
     constraint model, g3 reading, initial population and number of seeded members."""
     from uavjax.algorithms.uav import UAVProblem
 
-    settings = {"problem": prob.name, "pop_size": pop_size, "options": options}
+    settings = {"problem": prob.name, "problem_fingerprint": problem_fingerprint(prob),
+                "pop_size": pop_size, "options": options}
     fp = data_fingerprint(prob.data)
     if fp is not None:
         settings["data_fingerprint"] = fp

@@ -100,9 +100,11 @@ def _generic_record(pop: Population, hv_ref: np.ndarray | None) -> dict:
 class _Checkpoint:
     """Atomic checkpoints of the sweep state after each chunk."""
 
-    def __init__(self, directory: str, fingerprint: str) -> None:
+    def __init__(self, directory: str, settings: dict) -> None:
         self.directory = directory
-        self.fingerprint = fingerprint
+        self.fingerprint = _fingerprint(settings)
+        # Kept beside the fingerprint, so that a refused resume can say what differs.
+        self.settings = json.loads(json.dumps(settings, sort_keys=True, default=str))
         os.makedirs(directory, exist_ok=True)
         self.path = os.path.join(directory, "checkpoint.npz")
 
@@ -112,7 +114,8 @@ class _Checkpoint:
         if history:
             hist = {k: np.concatenate([h[k] for h in history], axis=1) for k in history[0]}
             arrays.update({f"hist_{k}": v for k, v in hist.items()})
-        meta = json.dumps({"t": t, "fingerprint": self.fingerprint, "n_leaves": len(leaves)})
+        meta = json.dumps({"t": t, "fingerprint": self.fingerprint, "n_leaves": len(leaves),
+                           "settings": self.settings})
         atomic_write_npz(self.path, compress=False, meta=np.frombuffer(meta.encode(), dtype=np.uint8),
                          **arrays)
 
@@ -122,9 +125,14 @@ class _Checkpoint:
         with np.load(self.path) as data:
             meta = json.loads(bytes(data["meta"]).decode())
             if meta["fingerprint"] != self.fingerprint:
+                saved = meta.get("settings")
+                differ = ("" if not isinstance(saved, dict) else " (differing: " + ", ".join(
+                    sorted(k for k in set(saved) | set(self.settings)
+                           if saved.get(k) != self.settings.get(k))) + ")")
                 raise ValueError(
-                    f"checkpoint in {self.directory!r} was made with other settings; "
-                    "resume with the same algorithm, sizes, seed, options and problem data"
+                    f"checkpoint in {self.directory!r} was made with other settings{differ}; "
+                    "resume with the same algorithm, sizes, seed (or keys), options, problem "
+                    "(box and evaluate function) and problem data"
                 )
             treedef = jax.tree_util.tree_structure(template)
             leaves = [data[f"state_{i}"] for i in range(meta["n_leaves"])]
@@ -191,7 +199,8 @@ def _executable_key(algorithm, problem, settings, chunk, hv_ref, progress, runs,
     # The seed enters as keys, the problem's name and data as arguments: none changes the program.
     data_settings = tuple(getattr(problem, "data_settings", ())) if pkey is not None else ()
     config = {k: v for k, v in settings.items()
-              if k not in ("seed", "problem", "data_fingerprint", *data_settings)}
+              if k not in ("seed", "keys", "problem", "data_fingerprint", "problem_fingerprint",
+                           *data_settings)}
     ref = None if hv_ref is None else tuple(np.asarray(hv_ref).tolist())
     shapes = None if leaves is None else tuple((np.shape(a), str(jnp.asarray(a).dtype)) for a in leaves)
     # The devices it runs on: a sharded and an unsharded sweep of one configuration in one
@@ -273,7 +282,7 @@ def _report(listener, t, generations: int) -> None:
         return
     fn, defer = entry
     try:
-        fn(int(t) + 1, generations)
+        fn(int(t) + 1, int(generations))
     except BaseException as e:
         _RAISED[key] = e
         if not defer:
@@ -420,17 +429,25 @@ def _plan(algorithm: Algorithm, generations: int, runs: int, seed: int, keys, da
         if value < 1:
             raise ValueError(f"{label} must be >= 1, got {value}")
     settings = dict(settings or {})
-    settings.update(algorithm=algorithm.name, runs=runs, seed=seed, generations=generations)
+    # The HV record's reference point too: a resume under another would mix two records.
+    settings.update(algorithm=algorithm.name, runs=runs, seed=seed, generations=generations,
+                    hv_ref=None if hv_ref is None else np.asarray(hv_ref, np.float32).tolist())
     chunk = (50 if checkpoint_dir else generations) if chunk is None else chunk
     chunk = max(1, min(int(chunk), generations))
     mesh, padded = _mesh_for(runs) if shard else (None, runs)
+    given = keys is not None
     keys, init_keys = _sweep_keys(keys, seed, runs, padded, mesh)
+    if given:
+        # Explicit keys stand in for the seed, which is then unused: the result records (and a
+        # resume checks) a hash of the keys instead.
+        settings.update(seed=None, keys=hashlib.sha256(
+            np.asarray(jax.device_get(keys[:runs]), np.uint32).tobytes()).hexdigest()[:16])
     # The data enters as its list of leaves: a compiled sweep then also accepts the data of
     # another problem of the same structure whose static labels (a scenario's name) differ.
     raw = algorithm.data if data is None else data
     leaves, data_def = (None, None) if raw is None else jax.tree_util.tree_flatten(raw)
     # The chunk length is left out of the fingerprint: results do not depend on it.
-    ckpt = _Checkpoint(checkpoint_dir, _fingerprint(settings)) if checkpoint_dir else None
+    ckpt = _Checkpoint(checkpoint_dir, settings) if checkpoint_dir else None
     return _Sweep(settings, chunk, mesh, padded, keys, init_keys,
                   None if hv_ref is None else np.asarray(hv_ref, np.float32), leaves, data_def,
                   ckpt)
