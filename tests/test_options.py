@@ -53,11 +53,28 @@ CASES = [
     ("pps", GENERIC, dict(T=1000), "option T: must be an integer in [2, 20] (the population), got 1000"),
     ("nsga2", GENERIC, dict(eta_c=1.0, variation=lambda k, p, c: p.x),
      "option eta_c: applies to the built-in SBX + PM"),
+    # a composed part given as an option: each failed at trace time (or with an
+    # AttributeError, or build's own "multiple values for argument 'name'"), naming nothing
+    ("nsga2", GENERIC, dict(variation=3), "option variation: must be a function, got int"),
+    ("cmoea-ms", GENERIC, dict(sampler=5), "option sampler: must be a function, got int"),
+    ("nsga2", GENERIC, dict(constraints=None),
+     "option constraints: must be a uavjax.engine.constraints.ConstraintHandler, got NoneType"),
+    ("nsga3", GENERIC, dict(survival="nsga2"), "option survival: must be a uavjax.engine.ga.Survival"),
+    ("nsga2", GENERIC, dict(name="mine"), "option 'name' is set by the algorithm itself"),
+    ("cmoea-ms", GENERIC, dict(eta_m=5.0, variation=lambda k, p, c: p.x),
+     "option eta_m: applies to the built-in SBX + PM, not to a variation of your own"),
+    ("pps", GENERIC, dict(CR=0.5, variation=lambda k, p, c: p.x),
+     "option CR: applies to the built-in DE + PM, not to a variation of your own"),
+    # MOEA/D's weight vectors: one for one objective, and at least M for M objectives
+    ("pps", uavjax.Problem(lambda x: (x[:1] ** 2, jnp.zeros(0)), [0.0], [1.0]), {},
+     "needs at least 2 objectives (MOEA/D decomposes the front), the problem has 1"),
+    ("pps", uavjax.Problem(lambda x: (jnp.concatenate([x, 1 - x]), jnp.zeros(0)), [0.0] * 12,
+                           [1.0] * 12), dict(T=2), "pop_size must be at least the number of objectives (24)"),
 ]
 
 
 @pytest.mark.parametrize("name, problem, kw, tail", CASES,
-                         ids=[f"{c[0]}-{next(iter(c[2]))}" for c in CASES])
+                         ids=[f"{c[0]}-{next(iter(c[2]), 'objectives')}-{i}" for i, c in enumerate(CASES)])
 def test_a_bad_option_value_is_one_line_naming_algorithm_and_option(name, problem, kw, tail):
     with pytest.raises(ValueError) as e:
         registry.build(name, problem, 20, 10, **kw)
@@ -72,6 +89,13 @@ def test_values_the_rules_allow_build():
     registry.build("pps", GENERIC, 20, 10, T=None, pm_prob=None, CR=0.0, nr=np.int64(3))
     registry.build("nsga2", GENERIC, 20, 10, eta_c=0.0, eta_m=100)
     registry.build("ms-pm", UAV, 20, 10, lam=1.0, local_rate=5)
+
+
+def test_an_integer_option_takes_numpy_and_jax_scalars():
+    # a float32 20.0 passed the rule, then reached a buffer's shape as a float (a JAX error)
+    for l in (np.float32(20.0), jnp.float32(20.0), np.int64(20)):
+        alg = registry.build("pps", GENERIC, 20, 10, l=l)
+        assert jax.eval_shape(alg.init, jax.random.PRNGKey(0)).handler.ideal_hist.shape[0] == 20
 
 
 def test_a_traced_value_passes_the_rules():

@@ -25,9 +25,7 @@ def _ga(problem, options: dict, tournament_on: str = "cv") -> dict:
     eta = {k: options.pop(k) for k in list(options) if k in _GA_RULES}
     opts.check(eta, _GA_RULES)
     if "variation" in options:
-        if eta:
-            raise opts.OptionError(f"option {next(iter(eta))}: applies to the built-in SBX + PM, "
-                                   "not to a variation of your own")
+        _unused_with_variation({**options, **eta}, tuple(eta), "SBX + PM")
         return options
     return {**options, "variation": ga.ga_variation(problem, tournament_on, **eta)}
 
@@ -55,14 +53,25 @@ def ansga3_pps(problem, pop_size, generations, **options):
                       constraints=handler, **_ga(problem, options))
 
 
+def _unused_with_variation(options: dict, keys: tuple[str, ...], what: str) -> None:
+    """Refuse the built-in operators' options beside a ``variation`` of the caller's own,
+    which would silently leave them unused."""
+    given = [k for k in keys if k in options]
+    if "variation" in options and given:
+        raise opts.OptionError(f"option {given[0]}: applies to the built-in {what}, not to a "
+                               "variation of your own")
+
+
 def pps(problem, pop_size, generations, **options):
     """PPS (Fan et al. 2019): push-pull search on MOEA/D, DE/rand/1 + PM (PlatEMO PPS.m)"""
+    _unused_with_variation(options, ("F", "CR", "eta_m", "pm_prob"), "DE + PM")
     handler = constraints.pps(constraints.pps_params(generations, options, **PLATEMO_PPS))
     return make_pps(problem, pop_size, generations, constraints=handler, **options)
 
 
 def cmoea_ms(problem, pop_size, generations, **options):
     """CMOEA-MS (Tian et al. 2021): two-stage constraint handling, SBX + PM"""
+    _unused_with_variation(options, ("eta_c", "eta_m"), "SBX + PM")
     return make_cmoea_ms(problem, pop_size, generations, **options)
 
 

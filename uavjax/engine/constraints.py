@@ -314,6 +314,7 @@ def pps_params(generations: int, options: dict, **defaults) -> PPSParams:
     keys = set(PPSParams._fields) - {"generations"}
     chosen = {**defaults, **{k: options.pop(k) for k in list(options) if k in keys}}
     opts.check(chosen, PPS_RULES)
-    if isinstance(chosen.get("l"), float):
-        chosen["l"] = int(chosen["l"])  # a buffer length: a shape, so a Python int
+    if "l" in chosen and not isinstance(chosen["l"], jax.core.Tracer):
+        chosen["l"] = int(chosen["l"])  # a buffer length: a shape, so a Python int (not a NumPy
+        #                                 or JAX scalar, whole float or not)
     return PPSParams(generations=int(generations), **chosen)

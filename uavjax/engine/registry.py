@@ -34,19 +34,41 @@ def describe() -> dict[str, str]:
     return {k: (ALGORITHMS[k].__doc__ or "").strip().split("\n")[0] for k in names()}
 
 
-def build(name: str, problem: Problem, pop_size: int, generations: int, **options) -> Algorithm:
+def build(name: str, problem: Problem, pop_size: int, generations: int, /, **options) -> Algorithm:
     """Build the algorithm registered as ``name`` for ``problem``."""
     if name not in ALGORITHMS:
         raise ValueError(f"unknown algorithm {name!r}; valid names: {', '.join(names())}")
     for k, v in options.items():
         if isinstance(v, float) and not math.isfinite(v):
             raise ValueError(f"algorithm {name!r}: option {k} must be finite, got {v}")
+        why = _part_error(k, v)
+        if why:
+            raise ValueError(f"algorithm {name!r}: option {k}: {why}")
     try:
         return ALGORITHMS[name](problem, pop_size, generations, **options)
     except OptionError as e:  # the option's own rule; the algorithm is named here
         raise ValueError(f"algorithm {name!r}: {e}") from None
     except TypeError as e:  # the factories forward **options to their builders
-        if "unexpected keyword argument" not in str(e):
-            raise
-        bad = str(e).rsplit("argument", 1)[-1].strip()
-        raise ValueError(f"algorithm {name!r}: unknown option {bad}") from None
+        text = str(e)
+        if "unexpected keyword argument" in text:
+            bad = text.rsplit("argument", 1)[-1].strip()
+            raise ValueError(f"algorithm {name!r}: unknown option {bad}") from None
+        if "multiple values for" in text:  # a part the algorithm sets itself
+            bad = text.rsplit("argument", 1)[-1].strip()
+            raise ValueError(f"algorithm {name!r}: option {bad} is set by the algorithm itself "
+                             "and cannot be given") from None
+        raise
+
+
+def _part_error(key: str, value) -> str:
+    """Why ``value`` cannot be the composed part ``key`` (``""`` if it can, or ``key`` names
+    no part): a part given as an option is checked here, before a trace would fail on it."""
+    from uavjax.engine.constraints import ConstraintHandler  # noqa: PLC0415
+    from uavjax.engine.ga import Survival  # noqa: PLC0415
+
+    if key in ("variation", "sampler") and not callable(value):
+        return f"must be a function, got {type(value).__name__}"
+    for part, kind in (("survival", Survival), ("constraints", ConstraintHandler)):
+        if key == part and not isinstance(value, kind):
+            return f"must be a {kind.__module__}.{kind.__name__}, got {type(value).__name__}"
+    return ""
