@@ -151,3 +151,55 @@ def test_rounded_polygon_holds_the_given_polygon():
     assert Polygon(m32).contains(Polygon(ring))
     exact = ring.astype(np.float32).astype(np.float64)
     np.testing.assert_array_equal(scenarios.covering_polygons([exact])[0], exact)  # kept as given
+
+
+def _peaks_file(tmp_path, lower, upper, peak, start, end):
+    text = (
+        'name = "far"\nunits = "m"\n'
+        f"[path]\nstart = {list(start)}\nend = {list(end)}\nn_waypoints = 6\n"
+        f"[bounds]\nlower = {list(lower)}\nupper = {list(upper)}\n"
+        "[limits]\nh_min = 25.0\ntheta_max_deg = 90.0\nalpha_max_deg = 30.0\nl_min = 5.0\nl_max = 800.0\n"
+        '[terrain]\ntype = "peaks"\npeaks = [ { h = %r, o1 = %r, o2 = %r, L1 = %r, L2 = %r } ]\n' % peak)
+    (tmp_path / "s.toml").write_text(text)
+    return tmp_path / "s.toml"
+
+
+def test_the_box_is_rounded_inwards(tmp_path):
+    """A west edge at 4000000.1 was held as 4000000.0, and waypoints clipped to it certified
+    0.1 m outside the box the file gives (800 times certify's tolerance)."""
+    lower, upper = [3_999.9, 1_000.3, -0.3], [4_200.7, 1_300.7, 700.1]
+    path = _peaks_file(tmp_path, lower, upper, (30.0, 4_100.0, 1_100.0, 2e4, 2e4),
+                       [3_999.9, 1_100.0, 100.0], [4_150.0, 1_250.0, 100.0])
+    s = scenarios.load(path)
+    lo, hi = np.asarray(s.lower, np.float64), np.asarray(s.upper, np.float64)
+    assert np.all(lo >= lower) and np.all(hi <= upper)
+    assert np.all(lo - lower < 1e-3) and np.all(upper - hi < 1e-3)  # one float32 step at most
+
+
+def test_an_analytic_map_far_from_its_origin_is_refused(tmp_path):
+    """h1's sines of x / 16 at eastings of 4e6 are float32-imprecise by a centimetre: the safe
+    model called paths feasible that certify then refused (1.6 cm short of h_min)."""
+    import pytest
+
+    far = _peaks_file(tmp_path, [4_000_000.0, 5_000_000.0, 0.0], [4_001_000.0, 5_001_000.0, 700.0],
+                      (30.0, 4_000_500.0, 5_000_500.0, 2e4, 2e4),
+                      [4_000_100.0, 5_000_100.0, 100.0], [4_000_900.0, 5_000_900.0, 100.0])
+    with pytest.raises(scenarios.ScenarioError, match="bounds: analytic terrain at coordinates up to "
+                                                      r"\|x\| = 4\.001e\+06.*relative to a nearby origin"):
+        scenarios.load(far)
+    # the bound is far below the allowance on the paper's maps and on a local map in metres
+    assert terrain.h1_error_bound(300.0, 300.0) < 1e-5
+    near = _peaks_file(tmp_path, [0.0, 0.0, 0.0], [20_000.0, 20_000.0, 700.0],
+                       (30.0, 500.0, 500.0, 2e4, 2e4), [100.0, 100.0, 100.0], [900.0, 900.0, 100.0])
+    scenarios.load(near)
+
+
+def test_a_peak_too_narrow_for_its_rounded_centre_is_refused(tmp_path):
+    """A 100 m mast 1 cm wide whose centre float32 moves 0.23 m: its cover overflowed, and the
+    peak was silently kept at the rounded centre, where a certified path flew through it."""
+    import pytest
+
+    with pytest.raises(ValueError, match=r"peak 0: too narrow for float32"):
+        terrain.analytic([100.0], [4_000_700.12], [3_000.3], [1e-4], [1e-4])
+    t = terrain.analytic([100.0], [4_000_700.0], [3_000.25], [1e-4], [1e-4])  # exact centre
+    assert float(t.h[0]) == 100.0

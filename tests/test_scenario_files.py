@@ -226,7 +226,9 @@ def test_missing_and_unreadable_files(tmp_path):
         scenarios.load(path)
     (tmp_path / "g.npz").rmdir()
     (tmp_path / "g.npz").write_text("not a zip")
-    with pytest.raises(ScenarioError, match=r"terrain\.file: cannot read"):
+    # said so, not NumPy's "This file contains pickled (object) data. If you trust t..."
+    with pytest.raises(ScenarioError, match=r"terrain\.file: cannot read .* as \.npz: not a \.npz "
+                                            r"archive \(it does not begin as a zip file does\)"):
         scenarios.load(path)
     doc = copy.deepcopy(GRID_BASE)
     doc["terrain"]["format"] = "geotiff"

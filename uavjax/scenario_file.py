@@ -28,7 +28,18 @@ from uavjax.scenarios import (
     separation_problem,
 )
 from uavjax.terrain import F32_TINY as _F32_TINY
-from uavjax.terrain import AnalyticTerrain, GridTerrain, analytic, flush_subnormal, grid, height
+from uavjax.terrain import (
+    AnalyticTerrain,
+    GridTerrain,
+    analytic,
+    flush_subnormal,
+    grid,
+    h1_error_bound,
+    height,
+    round_down_f32,
+    round_up_f32,
+)
+from uavjax.terrain_bounds import FLOAT_MARGIN
 
 try:  # Python >= 3.11
     import tomllib
@@ -218,6 +229,14 @@ def _read_grid_arrays(f: _File, t: dict, base: Path, units: str, fmt: str):
         file = base.parent / name
     if not file.is_file():
         raise f.fail("terrain.file", f"elevation file {_missing(file)}: {_qpath(file)}")
+    try:
+        with open(file, "rb") as fh:
+            head = fh.read(4)
+    except OSError as e:
+        raise f.fail("terrain.file", f"cannot read {_qpath(file)}: {e.strerror}") from None
+    if not head.startswith(b"PK"):  # NumPy would say "pickled data" of any other file
+        raise f.fail("terrain.file", f"cannot read {_qpath(file)} as .npz: not a .npz archive (it "
+                                     "does not begin as a zip file does)")
     try:
         with np.load(file, allow_pickle=False) as npz:
             data = {k: np.asarray(npz[k]) for k in npz.files}
@@ -497,7 +516,11 @@ def _read_terrain(f: _File, doc: dict, p: Path, units: str, geo: _GeoInput, lowe
         for k in cols:
             lo_open = k in ("L1", "L2")
             cols[k].append(f.number(row[k], f"{fld}.{k}", lo=0 if lo_open else None, lo_open=lo_open))
-    return analytic(**cols)
+    try:
+        return analytic(**cols)
+    except ValueError as e:  # "peak k: ...": a peak float32 cannot hold where it stands
+        k, why = str(e).split(": ", 1)
+        raise f.fail(f"terrain.peaks[{k.split()[-1]}]", why) from None
 
 
 def _check_grid_meets_box(f: _File, g: GridTerrain, lower, upper, geo: _GeoInput) -> None:
@@ -512,6 +535,25 @@ def _check_grid_meets_box(f: _File, g: GridTerrain, lower, upper, geo: _GeoInput
     raise f.fail("terrain.file", f"the grid covers x {gx[0]:.6g}..{gx[-1]:.6g}, y {gy[0]:.6g}..{gy[-1]:.6g}, "
                                  f"none of the box x {lower[0]:.6g}..{upper[0]:.6g}, y {lower[1]:.6g}..{upper[1]:.6g}"
                                  f"{frame_note}")
+
+
+def _check_h1_precision(f: _File, s: dict) -> None:
+    """The analytic base surface ``h1`` is a sum of sines of ``x / 16`` and ``y / 36``, whose
+    float32 arguments lose precision far from the origin (1.5 cm at eastings of 4e6 m): where
+    that error could exceed what the safe model's margin and certify's tolerance allow
+    together, a path the model calls feasible could fail certify (by 1.6 cm, seen), so the
+    map is refused."""
+    x_max = max(abs(s["lower"][0]), abs(s["upper"][0]))
+    y_max = max(abs(s["lower"][1]), abs(s["upper"][1]))
+    err = h1_error_bound(x_max, y_max)
+    h_min = s["h_min"]
+    allowed = FLOAT_MARGIN * max(1.0, h_min) + 1e-6 * max(1.0, abs(s["upper"][2]) + h_min)
+    if err > allowed:
+        why = ("float32 cannot compute its base surface h1 there (sines of arguments past 1e5)"
+               if math.isinf(err) else f"its base surface h1 is computed in float32 to within "
+               f"{err:.3g} only, more than the model's float32 allowance ({allowed:.3g})")
+        raise f.fail("bounds", f"analytic terrain at coordinates up to |x| = {x_max:.6g}, "
+                               f"|y| = {y_max:.6g}: {why}; write coordinates relative to a nearby origin")
 
 
 def _read_zones(f: _File, doc: dict) -> tuple[list[tuple[float, float, float]], list[str]]:
@@ -630,5 +672,11 @@ def load(path: Any) -> Scenario:
     span = math.dist(s["start"], s["end"])
     if s["constraint_model"] == "safe" and (s["n_waypoints"] - 1) * s["l_max"] < span:
         raise f.fail("limits.l_max", f"{s['n_waypoints'] - 1} legs of at most {s['l_max']:g} cannot span the {span:.6g} from start to end (raise l_max or path.n_waypoints)")
+    if isinstance(ter, AnalyticTerrain):
+        _check_h1_precision(f, s)
     polygons = geo.zoneset.polygons if geo.zoneset is not None else ()
+    # The box as float32 holds it, inside the one given: nearest rounding could move an edge
+    # outwards by half a float32 step (0.25 m at 5e6), and waypoints clipped to it with it.
+    s["lower"] = [float(v) for v in round_up_f32(s["lower"])]
+    s["upper"] = [float(v) for v in round_down_f32(s["upper"])]
     return make(terrain=ter, zones=zones, polygons=polygons, **s, **_zone_names(zone_names, geo))

@@ -14,6 +14,7 @@ terrain into ``jit``/``vmap`` as data:
 
 from __future__ import annotations
 
+import math
 from typing import NamedTuple
 
 import jax
@@ -90,6 +91,17 @@ def analytic(h, o1, o2, L1, L2) -> AnalyticTerrain:
         with np.errstate(all="ignore"):  # a bad h or L is refused by the callers' checks
             hk, l1k, l2k = _covering_peak(h64, l1, l2, dx, dy)
         ok = moved & np.isfinite(hk) & np.isfinite(l1k) & np.isfinite(l2k) & (l1k > 0) & (l2k > 0)
+        # A peak narrow next to its centre's move would need a cover many times its height
+        # (or beyond float32): refused rather than left uncovered or made a wall.
+        valid = np.isfinite(h64) & np.isfinite(l1) & np.isfinite(l2) & (l1 > 0) & (l2 > 0)
+        too_narrow = moved & valid & (h64 > 0) & ~(ok & (np.abs(hk) <= 2.0 * np.abs(h64)))
+        if np.any(too_narrow):
+            k = int(np.argmax(too_narrow))
+            raise ValueError(
+                f"peak {k}: too narrow for float32 at its centre ({o1_64[k]:.10g}, {o2_64[k]:.10g}), "
+                f"which float32 moves by {np.hypot(dx[k], dy[k]):.3g}: L1 = {l1[k]:.3g}, "
+                f"L2 = {l2[k]:.3g} would need a cover more than twice its height; give "
+                "coordinates nearer the origin or a wider peak")
         arrs[0] = np.where(ok, hk, arrs[0])
         arrs[3] = np.where(ok, l1k, arrs[3])
         arrs[4] = np.where(ok, l2k, arrs[4])
@@ -283,6 +295,23 @@ def h1(x: jax.Array, y: jax.Array) -> jax.Array:
         + 0.01 * fast_sin(0.01 * m)
         + 0.3 * fast_cos(y / 36.0)
     )
+
+
+def h1_error_bound(x_max: float, y_max: float) -> float:
+    """A bound of ``|h1_float32 - h1_exact|`` for ``|x| <= x_max``, ``|y| <= y_max``.
+
+    Each of :func:`h1`'s arguments (``y / 180 + 1.5 pi``, ``x / 16``, ``0.3 m``, ``0.01 m``,
+    ``y / 36``) is computed in float32 to within eight roundings, ``|a| 2^-21``, which moves
+    its sine or cosine by as much; the polynomials add 1.5 ulp of 1 each and the sum of the
+    five weighted terms (at most 2.31 in magnitude) five roundings. The arguments' part grows
+    with the coordinates: 4e-6 on the paper's 300 km maps (in km). Infinite where an argument
+    reaches 1e5, beyond which :func:`_reduced`'s argument reduction loses its precision."""
+    x, y = abs(float(x_max)), abs(float(y_max))
+    m = math.sqrt(((x / 16.0) ** 2 + (y / 36.0) ** 2) / 5.0)
+    if max(y / 180.0 + 1.5 * math.pi, x / 16.0, 0.3 * m, y / 36.0) >= 1e5:
+        return math.inf
+    args = (y / 180.0 + 1.5 * math.pi) + 0.1 * x / 16.0 + 0.9 * 0.3 * m + 0.01 * 0.01 * m + 0.3 * y / 36.0
+    return 2.0 ** -21 * args + 2.31 * 1.5 * 2.0 ** -24 + 5 * 2.31 * 2.0 ** -24
 
 
 def h2(x: jax.Array, y: jax.Array, terrain: AnalyticTerrain) -> jax.Array:
