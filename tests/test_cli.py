@@ -307,6 +307,22 @@ def test_rerun_into_a_folder_leaves_no_file_of_the_earlier_run(easy_run, tmp_pat
     assert json.loads((out / "summary.json").read_text())["settings"]["seed"] == 4
 
 
+def test_the_default_folder_is_not_taken_from_another_map_of_the_same_name(easy_run, tmp_path,
+                                                                           monkeypatch):
+    # b/easy.toml replaced a/easy.toml's finished run in results/runs/easy-ansga3-pps-0.
+    monkeypatch.chdir(tmp_path)
+    other = tmp_path / "b"
+    other.mkdir()
+    (other / "easy.toml").write_text(easy_run["file"].read_text())
+    assert main(easy_run["file"], *TINY, "--no-plot")[0] == 0
+    default = tmp_path / "results" / "runs" / "easy-ansga3-pps-0"
+    before = tree_digest(default)
+    rc, _, err = main(other / "easy.toml", *TINY, "--no-plot")
+    assert_one_line(rc, err, "holds the run of another scenario", "give --out")
+    assert tree_digest(default) == before
+    assert main(easy_run["file"], *TINY, "--no-plot")[0] == 0  # the same map replaces its run
+
+
 def test_first_feasible_generation_is_recorded(easy_run):
     summary = json.loads((easy_run["out"] / "summary.json").read_text())
     pops = np.load(easy_run["out"] / "populations.npz")

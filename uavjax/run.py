@@ -22,7 +22,7 @@ from typing import Any
 
 import numpy as np
 
-from uavjax.run_folder import FolderError, RunFolder, open_resume
+from uavjax.run_folder import FolderError, RunFolder, open_resume, recorded_scenario
 
 EXIT_USAGE = 2
 #: The longest error line printed (a quoted value inside it is cut before that).
@@ -335,6 +335,12 @@ def _main(argv: list[str]) -> int:
     if folder is None:
         label = os.path.splitext(os.path.basename(args.scenario))[0]
         out = args.out or os.path.join("results", "runs", f"{label}-{args.algorithm}-{args.seed}")
+        other = None if args.out else recorded_scenario(out)
+        if other is not None and other != _scenario_ref(args.scenario):
+            # The default folder is named by the file's name only: a.toml elsewhere, or a
+            # built-in of that name, would silently replace another map's finished run.
+            raise UsageError(f"--out: the default folder {out!r} holds the run of another scenario "
+                             f"({_cut(other, 80)}); give --out to keep both, or delete that folder")
         folder = RunFolder.for_new_run(out)
         folder.start({"argv": argv, "out": folder.out, "cwd": os.getcwd(),
                       "scenario": _scenario_ref(args.scenario),

@@ -52,6 +52,18 @@ def _is_run_folder(path: str) -> bool:
     return isinstance(doc, dict) and "argv" in doc
 
 
+def recorded_scenario(path: str) -> str | None:
+    """The scenario run folder ``path`` was made from (a built-in's name or a file's absolute
+    path), or ``None`` where ``path`` holds no run record that says."""
+    try:
+        with open(os.path.join(path, SETTINGS)) as fh:
+            doc = json.load(fh)
+    except (OSError, ValueError):
+        return None
+    name = doc.get("scenario") if isinstance(doc, dict) else None
+    return name if isinstance(name, str) else None
+
+
 def _listed_files(path: str) -> list[str] | None:
     """The files run folder ``path``'s record says its run wrote (``None``: no list, a folder
     written before runs listed their files)."""
