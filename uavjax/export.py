@@ -536,7 +536,7 @@ def export(
     ``.warning.txt`` sidecar when there is a warning).
 
     Safety rule: the path goes through :func:`uavjax.problem.certify` (exact segment-circle
-    no-fly test, terrain clearance every 0.1 km, turn / climb / length limits). If it is not
+    no-fly test, terrain clearance on every point of the path, turn / climb / length limits). If it is not
     certified, the export is refused with :class:`ExportRefused` naming the failing limits,
     before any file is written, unless ``force=True``; then every file carries the reason as
     its warning. A scenario without a geographic origin (and no ``origin`` given) is exported
