@@ -64,18 +64,10 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from uavjax.engine import operators, sorting
+from uavjax.engine import core, operators, sorting
 from uavjax.engine import options as opts
 from uavjax.engine.constraints import ConstraintHandler, pps, pps_params
-from uavjax.engine.core import (
-    Algorithm,
-    Population,
-    Problem,
-    VariationContext,
-    concat,
-    take,
-    unevaluated,
-)
+from uavjax.engine.core import Algorithm, Population, Problem, VariationContext, concat, take
 from uavjax.engine.refpoints import das_dennis
 
 #: PlatEMO ``PPS.m``'s push-pull settings (the keyword arguments of :func:`pps_params`).
@@ -174,8 +166,8 @@ def _replaced(pop: Population, off: Population, p, w, z, stage, in_pool, nr: int
     push, eps = stage
     # A member the problem could not evaluate (a NaN constraint beside finite objectives
     # too) never replaces one it could, not even in the push stage, which ignores violations.
-    g_old = jnp.where(unevaluated(pop.f[p], pop.g[p]), jnp.inf, tchebycheff(pop.f[p], w, z))
-    g_new = jnp.where(unevaluated(off.f, off.g), jnp.inf, tchebycheff(off.f, w, z))
+    g_old = jnp.where(core.unevaluated(pop.f[p], pop.g[p]), jnp.inf, tchebycheff(pop.f[p], w, z))
+    g_new = jnp.where(core.unevaluated(off.f, off.g), jnp.inf, tchebycheff(off.f, w, z))
     cv_old, cv_new = pop.cv[p], off.cv[0]
     better = g_old >= g_new
     pull = (better & (((cv_old <= eps) & (cv_new <= eps)) | (cv_old == cv_new))) | (cv_new < cv_old)
