@@ -119,21 +119,33 @@ class _Checkpoint:
         atomic_write_npz(self.path, compress=False, meta=np.frombuffer(meta.encode(), dtype=np.uint8),
                          **arrays)
 
+    def check(self) -> None:
+        """Refuse, before anything compiles, a resume without a checkpoint or under other
+        settings."""
+        if not os.path.exists(self.path):
+            raise FileNotFoundError(f"no checkpoint to resume in {self.directory!r}")
+        with np.load(self.path) as data:
+            self._check_settings(json.loads(bytes(data["meta"]).decode()))
+
+    def _check_settings(self, meta: dict) -> None:
+        if meta["fingerprint"] == self.fingerprint:
+            return
+        saved = meta.get("settings")
+        differ = ("" if not isinstance(saved, dict) else " (differing: " + ", ".join(
+            sorted(k for k in set(saved) | set(self.settings)
+                   if saved.get(k) != self.settings.get(k))) + ")")
+        raise ValueError(
+            f"checkpoint in {self.directory!r} was made with other settings{differ}; "
+            "resume with the same algorithm, sizes, seed (or keys), options, problem "
+            "(box and evaluate function) and problem data"
+        )
+
     def load(self, template: Any) -> tuple[int, Any, list[dict]]:
         if not os.path.exists(self.path):
             raise FileNotFoundError(f"no checkpoint to resume in {self.directory!r}")
         with np.load(self.path) as data:
             meta = json.loads(bytes(data["meta"]).decode())
-            if meta["fingerprint"] != self.fingerprint:
-                saved = meta.get("settings")
-                differ = ("" if not isinstance(saved, dict) else " (differing: " + ", ".join(
-                    sorted(k for k in set(saved) | set(self.settings)
-                           if saved.get(k) != self.settings.get(k))) + ")")
-                raise ValueError(
-                    f"checkpoint in {self.directory!r} was made with other settings{differ}; "
-                    "resume with the same algorithm, sizes, seed (or keys), options, problem "
-                    "(box and evaluate function) and problem data"
-                )
+            self._check_settings(meta)
             treedef = jax.tree_util.tree_structure(template)
             leaves = [data[f"state_{i}"] for i in range(meta["n_leaves"])]
             hist = {k[5:]: data[k] for k in data.files if k.startswith("hist_")}
@@ -498,6 +510,8 @@ def run_algorithm(
     """
     sweep = _plan(algorithm, generations, runs, seed, keys, data, hv_ref, chunk, checkpoint_dir,
                   settings, shard)
+    if resume and sweep.ckpt is not None:
+        sweep.ckpt.check()
     t_compile = time.perf_counter()
     init_c, advance_c, state_shape = _compiled(
         algorithm,
