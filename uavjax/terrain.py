@@ -301,8 +301,9 @@ def h1_error_bound(x_max: float, y_max: float) -> float:
     """A bound of ``|h1_float32 - h1_exact|`` for ``|x| <= x_max``, ``|y| <= y_max``.
 
     Each of :func:`h1`'s arguments (``y / 180 + 1.5 pi``, ``x / 16``, ``0.3 m``, ``0.01 m``,
-    ``y / 36``) is computed in float32 to within eight roundings, ``|a| 2^-21``, which moves
-    its sine or cosine by as much; the polynomials add 1.5 ulp of 1 each and the sum of the
+    ``y / 36``) is computed in float32, at a float32 point itself a rounding of the exact one
+    (a sample of a segment), to within eight roundings, ``|a| 2^-21``, which moves its sine or
+    cosine by as much; the polynomials add 1.5 ulp of 1 each and the sum of the
     five weighted terms (at most 2.31 in magnitude) five roundings. The arguments' part grows
     with the coordinates: 4e-6 on the paper's 300 km maps (in km). Infinite where an argument
     reaches 1e5, beyond which :func:`_reduced`'s argument reduction loses its precision."""
