@@ -187,6 +187,13 @@ def test_an_analytic_map_far_from_its_origin_is_refused(tmp_path):
     with pytest.raises(scenarios.ScenarioError, match="bounds: analytic terrain at coordinates up to "
                                                       r"\|x\| = 4\.001e\+06.*relative to a nearby origin"):
         scenarios.load(far)
+    # a Scenario built in code is checked by scenarios.check, as optimize and the CLI call it
+    sc = scenarios.get("scenario1")
+    moved = sc.replace(lower=sc.lower + np.float32([4e6, 5e6, 0]), upper=sc.upper + np.float32([4e6, 5e6, 0]),
+                       start=sc.start + np.float32([4e6, 5e6, 0]), end=sc.end + np.float32([4e6, 5e6, 0]))
+    with pytest.raises(scenarios.ScenarioError, match="scenario 'scenario1': bounds: analytic terrain"):
+        scenarios.check(moved)
+    scenarios.check(sc)
     # the bound is far below the allowance on the paper's maps and on a local map in metres
     assert terrain.h1_error_bound(300.0, 300.0) < 1e-5
     near = _peaks_file(tmp_path, [0.0, 0.0, 0.0], [20_000.0, 20_000.0, 700.0],

@@ -24,6 +24,7 @@ from uavjax.scenarios import (
     Scenario,
     ScenarioError,
     covering_circles,
+    h1_precision_problem,
     make,
     separation_problem,
 )
@@ -34,12 +35,10 @@ from uavjax.terrain import (
     analytic,
     flush_subnormal,
     grid,
-    h1_error_bound,
     height,
     round_down_f32,
     round_up_f32,
 )
-from uavjax.terrain_bounds import FLOAT_MARGIN
 
 try:  # Python >= 3.11
     import tomllib
@@ -538,22 +537,10 @@ def _check_grid_meets_box(f: _File, g: GridTerrain, lower, upper, geo: _GeoInput
 
 
 def _check_h1_precision(f: _File, s: dict) -> None:
-    """The analytic base surface ``h1`` is a sum of sines of ``x / 16`` and ``y / 36``, whose
-    float32 arguments lose precision far from the origin (1.5 cm at eastings of 4e6 m): where
-    that error could exceed what the safe model's margin and certify's tolerance allow
-    together, a path the model calls feasible could fail certify (by 1.6 cm, seen), so the
-    map is refused."""
-    x_max = max(abs(s["lower"][0]), abs(s["upper"][0]))
-    y_max = max(abs(s["lower"][1]), abs(s["upper"][1]))
-    err = h1_error_bound(x_max, y_max)
-    h_min = s["h_min"]
-    allowed = FLOAT_MARGIN * max(1.0, h_min) + 1e-6 * max(1.0, abs(s["upper"][2]) + h_min)
-    if err > allowed:
-        why = ("float32 cannot compute its base surface h1 there (sines of arguments past 1e5)"
-               if math.isinf(err) else f"its base surface h1 is computed in float32 to within "
-               f"{err:.3g} only, more than the model's float32 allowance ({allowed:.3g})")
-        raise f.fail("bounds", f"analytic terrain at coordinates up to |x| = {x_max:.6g}, "
-                               f"|y| = {y_max:.6g}: {why}; write coordinates relative to a nearby origin")
+    """An analytic map far from its origin: see :func:`scenarios.h1_precision_problem`."""
+    why = h1_precision_problem(s["lower"], s["upper"], s["h_min"])
+    if why:
+        raise f.fail("bounds", why)
 
 
 def _read_zones(f: _File, doc: dict) -> tuple[list[tuple[float, float, float]], list[str]]:

@@ -382,7 +382,35 @@ def check(scenario: Scenario) -> Scenario:
     why = separation_problem(scenario.start, scenario.end, scenario.lower, scenario.upper)
     if why:
         raise ScenarioError(f"scenario {scenario.name!r}: end: {why}")
+    if isinstance(scenario.terrain, AnalyticTerrain):
+        why = h1_precision_problem(scenario.lower, scenario.upper, scenario.h_min)
+        if why:
+            raise ScenarioError(f"scenario {scenario.name!r}: bounds: {why}")
     return scenario
+
+
+def h1_precision_problem(lower, upper, h_min: float) -> str:
+    """Why an analytic map over the box ``lower``..``upper`` cannot be modelled in float32
+    (``""`` if it can): its base surface ``h1`` is a sum of sines of ``x / 16`` and ``y / 36``,
+    whose float32 arguments lose precision far from the origin (1.5 cm at eastings of 4e6 m);
+    where that error (:func:`uavjax.terrain.h1_error_bound`) could exceed what the safe
+    model's margin and certify's tolerance allow together, a path the model calls feasible
+    could fail certify (by 1.6 cm, seen)."""
+    from uavjax.terrain import h1_error_bound
+    from uavjax.terrain_bounds import FLOAT_MARGIN
+
+    lo, hi = np.asarray(lower, np.float64), np.asarray(upper, np.float64)
+    x_max, y_max = max(abs(lo[0]), abs(hi[0])), max(abs(lo[1]), abs(hi[1]))
+    err = h1_error_bound(x_max, y_max)
+    h_min = float(h_min)
+    allowed = FLOAT_MARGIN * max(1.0, h_min) + 1e-6 * max(1.0, abs(hi[2]) + h_min)
+    if err <= allowed:
+        return ""
+    why = ("float32 cannot compute its base surface h1 there (sines of arguments past 1e5)"
+           if math.isinf(err) else f"its base surface h1 is computed in float32 to within "
+           f"{err:.3g} only, more than the model's float32 allowance ({allowed:.3g})")
+    return (f"analytic terrain at coordinates up to |x| = {x_max:.6g}, |y| = {y_max:.6g}: {why}; "
+            "write coordinates relative to a nearby origin")
 
 
 def is_file_name(name: str) -> bool:
