@@ -38,6 +38,10 @@ CASES = [
     ("ansga3-pps", UAV, dict(sigma_terrain=np.nan), "option sigma_terrain must be finite"),
     ("ansga3-pps", UAV, dict(z_margin=-1e-3), "option z_margin: must be a number >= 0"),
     ("ansga3-pps-de", UAV, dict(F=-1), "option F: must be a number >= 0, got -1"),
+    # DE in place of the mutation: its other options were accepted and silently unused
+    ("ansga3-pps-de", UAV, dict(theta_scale=1.0), "option theta_scale: applies to the "
+     "preference-point mutation, which ansga3-pps-de replaces by DE"),
+    ("ansga3-pps-knee", UAV, dict(altitude="point"), "option altitude: applies to the preference-point"),
     ("ms-pm", UAV, dict(lam=2.0), "option lam: must be a number in [0, 1], got 2.0"),
     ("ms-pm", UAV, dict(eta_c=15.0), "option eta_c: applies to CMOEA-MS's SBX + PM, not to ms-pm's"),
     ("pps", GENERIC, dict(CR=2), "option CR: must be a number in [0, 1], got 2"),

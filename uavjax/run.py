@@ -75,8 +75,8 @@ _RESUME_HELP = (
     "continue the interrupted run whose output folder is DIR (its checkpoint is in DIR.partial). "
     "With --resume, the flags that define the sweep (SCENARIO, --algorithm, --runs, "
     "--generations, --pop-size, --seed, --model, --literal-g3, --local-rate, --cpu-devices) are "
-    "refused if they differ from the saved run's; --export, --pick, --force, --polish, --no-plot, --quiet and "
-    "--chunk apply to the resumed run. A scenario file changed since the run started is refused.")
+    "refused if they differ from the saved run's; --export, --pick, --force, --polish, --html, --no-plot, "
+    "--quiet and --chunk apply to the resumed run. A scenario file changed since the run started is refused.")
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -126,7 +126,8 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--chunk", type=_int, default=50, help="generations between checkpoints")
     p.add_argument("--local-rate", type=_float, default=None,
                    help=f"preference-point mutation draws per child / N_w (default {LOCAL_RATE}; "
-                        f"Table 3: {TABLE3_LOCAL_RATE})")
+                        f"Table 3: {TABLE3_LOCAL_RATE}; the DE ablations' crossover rate, default "
+                        f"{TABLE3_LOCAL_RATE})")
     p.add_argument("--cpu-devices", type=_int, default=1, metavar="N",
                    help="when JAX runs on the CPU, split the runs over N CPU devices (default 1): "
                         "on several cores a large sweep runs faster, a tiny one slower. The runs "

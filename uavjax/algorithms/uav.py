@@ -339,6 +339,10 @@ def _ablation(name: str, knee_base: bool, description: str, reading: str = "chil
     (``reading``: how the DE vector meets the crossover child, see :func:`_de_variation`)."""
 
     def factory(problem, pop_size, generations, F=0.5, **options) -> Algorithm:
+        unused = sorted(set(options) & set(uv.PMParams._fields) - {"local_rate", "z_margin"})
+        if unused:  # DE takes F, local_rate (its crossover rate) and z_margin only
+            raise opts.OptionError(f"option {unused[0]}: applies to the preference-point mutation, "
+                              f"which {name} replaces by DE (it takes F, local_rate, z_margin)")
         options["F"] = F  # checked with the mutation's options (it is one of their fields)
         pm = _uav_options(problem, name, options, TABLE3_LOCAL_RATE)
         variation = _de_variation(problem, F, pm.local_rate, knee_base, reading, pm.z_margin)
