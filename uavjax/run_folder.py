@@ -43,35 +43,31 @@ def _os_error(path: str, e: OSError) -> FolderError:
     return FolderError(f"{_q(path)}: {e.strerror or type(e).__name__}")
 
 
-def _is_run_folder(path: str) -> bool:
+def _record(path: str) -> dict:
+    """Folder ``path``'s run record, or ``{}`` where it holds none that reads as one."""
     try:
         with open(os.path.join(path, SETTINGS)) as fh:
             doc = json.load(fh)
     except (OSError, ValueError):
-        return False
-    return isinstance(doc, dict) and "argv" in doc
+        return {}
+    return doc if isinstance(doc, dict) else {}
+
+
+def _is_run_folder(path: str) -> bool:
+    return "argv" in _record(path)
 
 
 def recorded_scenario(path: str) -> str | None:
     """The scenario run folder ``path`` was made from (a built-in's name or a file's absolute
     path), or ``None`` where ``path`` holds no run record that says."""
-    try:
-        with open(os.path.join(path, SETTINGS)) as fh:
-            doc = json.load(fh)
-    except (OSError, ValueError):
-        return None
-    name = doc.get("scenario") if isinstance(doc, dict) else None
+    name = _record(path).get("scenario")
     return name if isinstance(name, str) else None
 
 
 def _listed_files(path: str) -> list[str] | None:
     """The files run folder ``path``'s record says its run wrote (``None``: no list, a folder
     written before runs listed their files)."""
-    try:
-        with open(os.path.join(path, SETTINGS)) as fh:
-            listed = json.load(fh).get("files")
-    except (OSError, ValueError, AttributeError):
-        return None
+    listed = _record(path).get("files")
     return listed if isinstance(listed, list) else None
 
 

@@ -141,11 +141,10 @@ class _Checkpoint:
         )
 
     def load(self, template: Any) -> tuple[int, Any, list[dict]]:
-        if not os.path.exists(self.path):
-            raise FileNotFoundError(f"no checkpoint to resume in {self.directory!r}")
+        """The checkpoint's state, after :meth:`check` (which ``run_algorithm`` calls before
+        compiling) has found it there and made under these settings."""
         with np.load(self.path) as data:
             meta = json.loads(bytes(data["meta"]).decode())
-            self._check_settings(meta)
             treedef = jax.tree_util.tree_structure(template)
             leaves = [data[f"state_{i}"] for i in range(meta["n_leaves"])]
             hist = {k[5:]: data[k] for k in data.files if k.startswith("hist_")}
