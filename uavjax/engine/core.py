@@ -70,10 +70,9 @@ def _bound(label: str, value: Any) -> np.ndarray:
     if value is None:  # NumPy would make it a 0-d NaN, reported as a shape
         raise ValueError(f"Problem {label}: must be an array of numbers, got None")
     try:
-        wide = np.asarray(value, dtype=np.float64)
+        return np.asarray(value, dtype=np.float64)
     except (TypeError, ValueError):
         raise ValueError(f"Problem {label}: must be an array of numbers, got {str(value)[:60]}") from None
-    return wide
 
 
 class Problem:
