@@ -147,6 +147,8 @@ def test_problem_evaluate_one_clear_line(fn, needle):
     (dict(keys=np.zeros((2, 2), np.float32)), "keys: must be uint32 of shape (2, 2)"),
     (dict(keys=jax.random.split(jax.random.key(0), 2)), "pass jax.random.key_data(keys)"),
     (dict(progress=5), "progress: must be callable"),
+    (dict(report_every=0), "report_every: must be an integer >= 1, got 0"),
+    (dict(report_every="10"), "report_every: must be an integer >= 1, got '10'"),
     (dict(constraint_model="safe"), "constraint_model: applies to UAV scenarios only"),
     (dict(F=0.5), "algorithm 'nsga2': unknown option 'F'"),
     (dict(eta_c=float("nan")), "algorithm 'nsga2': option eta_c must be finite, got nan"),

@@ -9,7 +9,7 @@ import jax
 import numpy as np
 import pytest
 
-from uavjax.engine import benchmarks, registry
+from uavjax.engine import benchmarks, registry, runner
 from uavjax.engine.runner import run_algorithm, run_keys
 
 GENS = 12
@@ -86,6 +86,94 @@ def test_interrupted_then_resumed_equals_uninterrupted(alg, sweep, tmp_path):
                             resume=True)
     np.testing.assert_array_equal(resumed.decisions, sweep.decisions)
     np.testing.assert_array_equal(resumed.history["feasible_ratio"], sweep.history["feasible_ratio"])
+
+
+def test_step_length():
+    # Without reports, a call is a chunk; with them, at most report_every generations, and with
+    # checkpoints a divisor of the chunk, so that checkpoints still fall every chunk.
+    assert runner._step_length(50, None, True) == 50
+    assert runner._step_length(50, 10, True) == 10
+    assert runner._step_length(50, 60, True) == 50
+    assert runner._step_length(12, 5, False) == 5
+    assert runner._step_length(12, 5, True) == 4
+    assert runner._step_length(7, 3, True) == 1
+
+
+class _Spy:
+    """Records the host's reports and the checkpoints' generations."""
+
+    def __init__(self, monkeypatch, stop_at=None):
+        self.reports, self.saves, self.stop_at = [], [], stop_at
+        real = runner._Checkpoint.save
+
+        def save(ck, t, state, history):
+            self.saves.append(t)
+            real(ck, t, state, history)
+
+        monkeypatch.setattr(runner._Checkpoint, "save", save)
+
+    def __call__(self, done, total):
+        assert type(done) is int and type(total) is int
+        self.reports.append((done, total))
+        if done == self.stop_at:
+            raise KeyboardInterrupt
+
+
+def test_host_reports_every_step_and_checkpoints_every_chunk(alg, sweep, tmp_path, monkeypatch):
+    # Chunks of 6, reports every 4 at most: calls of 3 generations (a divisor of 6), the host
+    # reporting after each; checkpoints after every chunk, not after every call.
+    spy = _Spy(monkeypatch)
+    res = run_algorithm(alg, GENS, runs=3, seed=7, chunk=6, report_every=4, progress=spy,
+                        checkpoint_dir=str(tmp_path))
+    assert spy.reports == [(d, GENS) for d in (0, 3, 6, 9, 12)]
+    assert spy.saves == [6, 12]
+    np.testing.assert_array_equal(res.decisions, sweep.decisions)
+    for k in sweep.history:
+        np.testing.assert_array_equal(res.history[k], sweep.history[k])
+
+
+def test_interrupt_between_checkpoints_saves_the_last_generation(alg, sweep, tmp_path, monkeypatch):
+    # Ctrl-C arriving at generation 9, between the checkpoints at 6 and 12: the 3 generations
+    # past the last checkpoint are saved, not lost, and the resume equals the uninterrupted sweep.
+    spy = _Spy(monkeypatch, stop_at=9)
+    kw = dict(runs=3, seed=7, chunk=6, report_every=4, checkpoint_dir=str(tmp_path))
+    with pytest.raises(KeyboardInterrupt):
+        run_algorithm(alg, GENS, progress=spy, **kw)
+    assert spy.saves == [6, 9]
+    with np.load(tmp_path / "checkpoint.npz") as saved:
+        assert json.loads(bytes(saved["meta"]).decode())["t"] == 9
+    resumed = run_algorithm(alg, GENS, resume=True, **kw)
+    np.testing.assert_array_equal(resumed.decisions, sweep.decisions)
+    for k in sweep.history:
+        np.testing.assert_array_equal(resumed.history[k], sweep.history[k])
+
+
+def test_host_reports_keep_the_sweep_in_the_persistent_cache(caplog):
+    # A program that calls back into Python is not kept by XLA's persistent cache, so a
+    # progress bar inside the loop made every new process compile the sweep again. Two
+    # algorithm objects built alike stand for two processes: the second one's sweep is read
+    # from the cache with host reports, and compiled again with the in-loop callback.
+    import logging
+
+    caplog.set_level(logging.DEBUG, logger="jax._src.compiler")
+
+    def advance_hits(**kw):
+        fresh = registry.build("nsga3", benchmarks.constr(), 12, 4)  # not run elsewhere
+        caplog.clear()
+        run_algorithm(fresh, 4, runs=2, seed=3, progress=lambda d, t: None, **kw)
+        jax.effects_barrier()
+        return sum("cache hit for 'jit_advance'" in r.getMessage() for r in caplog.records)
+
+    advance_hits(report_every=2)
+    assert advance_hits(report_every=2) == 1
+    advance_hits()
+    assert advance_hits() == 0
+
+
+def test_bad_report_every_is_a_clear_error(alg):
+    for bad in (0, 2.5, True, "10"):
+        with pytest.raises(ValueError, match="report_every: must be an integer >= 1"):
+            run_algorithm(alg, GENS, runs=2, progress=print, report_every=bad)
 
 
 def test_resume_refuses_other_settings(alg, tmp_path):

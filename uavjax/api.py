@@ -323,6 +323,7 @@ def optimize(
     *,
     hv_ref: Any = "auto",
     progress: Callable[[int, int], None] | None = None,
+    report_every: int | None = None,
     chunk: int | None = None,
     checkpoint_dir: str | None = None,
     resume: bool = False,
@@ -347,6 +348,10 @@ def optimize(
         problem; ``None`` = no HV record.
       progress: ``progress(done, total)`` (two ints) called every generation from the
         compiled loop.
+      report_every: call ``progress`` from the host every ``report_every`` generations
+        instead (at most; exactly when it divides ``chunk``): the loop then has no host
+        callback, so the persistent compilation cache keeps it for the next process (as the
+        CLI does, with 10). The same results.
       chunk, checkpoint_dir, resume: advance in chunks, checkpoint after each, resume (the
         checkpoint records a fingerprint of the settings, the keys, the problem's box, its
         ``evaluate``'s code and its data: a resume under any other is refused, naming what
@@ -369,6 +374,9 @@ def optimize(
     check_sizes(runs, pop_size, generations, seed, chunk)
     if progress is not None and not callable(progress):
         raise InputError("progress", f"must be callable as progress(done, total), got {short(progress)}")
+    if report_every is not None and (isinstance(report_every, bool) or not isinstance(report_every, (int, np.integer))
+                                     or report_every < 1):
+        raise InputError("report_every", f"must be an integer >= 1, got {short(report_every)}")
     prob = as_problem(problem, constraint_model)
     is_uav, algorithm, hv_ref = _defaults(prob, algorithm, hv_ref)
     if constraint_model is not None and not is_uav:
@@ -378,7 +386,7 @@ def optimize(
     prob = with_init(prob, init, pop_size)
     alg = registry.build(algorithm, prob, pop_size, generations, **options)
     return run_algorithm(alg, generations, runs, seed, keys=keys, hv_ref=hv_ref, progress=progress,
-                         chunk=chunk, checkpoint_dir=checkpoint_dir, resume=resume,
+                         report_every=report_every, chunk=chunk, checkpoint_dir=checkpoint_dir, resume=resume,
                          settings=_settings(prob, pop_size, options, init), problem=prob)
 
 

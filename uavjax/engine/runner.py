@@ -377,23 +377,48 @@ def _start(ckpt, resume: bool, init_c, init_keys, leaves, state_shape, mesh, pro
     return t0, state, history
 
 
-def _advance_all(advance_c, state, t: int, generations: int, chunk: int, keys, leaves,
-                 listener: int, ckpt, history: list[dict]):
-    """Chunks of ``chunk`` generations from ``t`` to the end, checkpointed after each."""
-    while t < generations:
-        n_live = min(chunk, generations - t)
-        try:
-            state, hist = advance_c(state, jnp.int32(t), keys, leaves, jnp.int32(listener))
-            history.append({k: np.asarray(v)[:, :n_live] for k, v in hist.items()})
-        except Exception:
-            _raise_reported(listener)
-            raise
-        t += n_live
-        if ckpt is not None:
-            ckpt.save(t, state, history)
-            history = [{k: np.concatenate([h[k] for h in history], axis=1) for k in history[0]}]
-        _raise_reported(listener)  # a sharded sweep's, once its chunk is saved
+def _advance_all(advance_c, state, t: int, generations: int, step: int, keys, leaves,
+                 listener: int, ckpt, history: list[dict], save_every: int, report=None):
+    """Compiled calls of ``step`` generations from ``t`` to the end, checkpointed every
+    ``save_every`` generations (a multiple of ``step``) and at the end; ``report(done, total)``,
+    if given, is called by the host after each call. Interrupted (Ctrl-C), it first saves the
+    last generation it completed, if it has not, so that a resume loses nothing."""
+    t_saved = t
+    done = (t, state, history)  # one name, so that an interrupt never sees half an update
+    try:
+        while t < generations:
+            n_live = min(step, generations - t)
+            try:
+                state, hist = advance_c(state, jnp.int32(t), keys, leaves, jnp.int32(listener))
+                part = {k: np.asarray(v)[:, :n_live] for k, v in hist.items()}
+            except Exception:
+                _raise_reported(listener)
+                raise
+            done = (t + n_live, state, [*history, part])
+            t, state, history = done
+            if ckpt is not None and (t - t_saved >= save_every or t == generations):
+                ckpt.save(t, state, history)
+                history = [{k: np.concatenate([h[k] for h in history], axis=1) for k in history[0]}]
+                done, t_saved = (t, state, history), t
+            _raise_reported(listener)  # a sharded sweep's, once its chunk is saved
+            if report is not None:
+                report(t, generations)
+    except KeyboardInterrupt:
+        if ckpt is not None and done[0] > t_saved:
+            ckpt.save(*done)
+        raise
     return state, history
+
+
+def _step_length(chunk: int, report_every: int | None, checkpoints: bool) -> int:
+    """Generations per compiled call: ``chunk``, or with host reports at most
+    ``report_every``: with checkpoints, the largest divisor of ``chunk`` not above it, so
+    that they still fall every ``chunk`` generations."""
+    if report_every is None or report_every >= chunk:
+        return chunk
+    if not checkpoints:
+        return int(report_every)
+    return max(d for d in range(1, int(report_every) + 1) if chunk % d == 0)
 
 
 def _result(algorithm: Algorithm, state, history: list[dict], runs: int, settings: dict,
@@ -474,6 +499,7 @@ def run_algorithm(
     data: Any = None,
     hv_ref: Any = None,
     progress: Callable[[int, int], None] | None = None,
+    report_every: int | None = None,
     chunk: int | None = None,
     checkpoint_dir: str | None = None,
     resume: bool = False,
@@ -497,6 +523,11 @@ def run_algorithm(
         and reaches the caller as itself: at once on one device; when the runs are sharded,
         at the end of the chunk (after its checkpoint is saved), since a device stopping
         alone would leave the others waiting in a collective.
+      report_every: with ``progress``, call it from the host after every ``report_every``
+        generations instead (at most; exactly, when it divides ``chunk``) and compile the loop
+        without a host callback. XLA's persistent cache does not keep a program that calls
+        back into Python, so every new process compiles such a sweep afresh; this one it
+        keeps. The results are the same bits either way.
       chunk: generations per compiled chunk; default all at once (or 50 with checkpoints).
       checkpoint_dir: if given, the state is saved there atomically after every chunk.
       resume: continue from the checkpoint in ``checkpoint_dir``.
@@ -507,24 +538,33 @@ def run_algorithm(
         algorithm object of that name they pass (without one, only calls with this same
         ``algorithm`` object reuse it).
     """
+    if report_every is not None and (isinstance(report_every, bool)
+                                     or not isinstance(report_every, (int, np.integer))
+                                     or report_every < 1):
+        raise ValueError(f"report_every: must be an integer >= 1, got {report_every!r}")
     sweep = _plan(algorithm, generations, runs, seed, keys, data, hv_ref, chunk, checkpoint_dir,
                   settings, shard)
     if resume and sweep.ckpt is not None:
         sweep.ckpt.check()
+    in_loop = progress if report_every is None else None  # the compiled loop's own reports
+    step = _step_length(sweep.chunk, report_every, sweep.ckpt is not None)
     t_compile = time.perf_counter()
     init_c, advance_c, state_shape = _compiled(
         algorithm,
-        _executable_key(algorithm, problem, sweep.settings, sweep.chunk, sweep.hv_ref, progress,
+        _executable_key(algorithm, problem, sweep.settings, step, sweep.hv_ref, in_loop,
                         runs, sweep.padded, sweep.leaves, sweep.mesh),
         (sweep.init_keys, sweep.keys, sweep.leaves, sweep.mesh),
-        lambda: _sweep_functions(algorithm, generations, sweep.chunk, sweep.hv_ref,
-                                 sweep.data_def, progress is not None))
+        lambda: _sweep_functions(algorithm, generations, step, sweep.hv_ref,
+                                 sweep.data_def, in_loop is not None))
     compile_time = time.perf_counter() - t_compile
 
     t_run = time.perf_counter()
-    with _listening(progress, defer=sweep.mesh is not None) as listener:
+    with _listening(in_loop, defer=sweep.mesh is not None) as listener:
         t0, state, history = _start(sweep.ckpt, resume, init_c, sweep.init_keys, sweep.leaves,
                                     state_shape, sweep.mesh, progress, generations)
-        state, history = _advance_all(advance_c, state, t0, generations, sweep.chunk,
-                                      sweep.keys, sweep.leaves, listener, sweep.ckpt, history)
+        if progress is not None and in_loop is None and t0 == 0:
+            progress(0, generations)  # the host's reports start with the sweep, as a resume's do
+        state, history = _advance_all(advance_c, state, t0, generations, step, sweep.keys,
+                                      sweep.leaves, listener, sweep.ckpt, history, sweep.chunk,
+                                      None if in_loop is not None else progress)
         return _result(algorithm, state, history, runs, sweep.settings, compile_time, t_run)
