@@ -201,7 +201,7 @@ def run_config(cfg: dict[str, str], runs: int, generations: int, pop_size: int, 
     from uavjax.analysis import analyse, hv_stats
     from uavjax.api import optimize
     from uavjax.provenance import atomic_write_json, atomic_write_npz, git_commit
-    from uavjax.run import Progress
+    from uavjax.run import REPORT_EVERY, Progress
 
     t_wall = time.perf_counter()
     scen = _scenario(cfg)
@@ -210,7 +210,8 @@ def run_config(cfg: dict[str, str], runs: int, generations: int, pop_size: int, 
     progress = Progress(label) if bar else None
     algorithm, options = split_algorithm(cfg["algorithm"])
     res = optimize(problem, algorithm, pop_size=pop_size, generations=generations,
-                   runs=runs, seed=seed, progress=progress, init="paper", **options)
+                   runs=runs, seed=seed, progress=progress,
+                   report_every=REPORT_EVERY if bar else None, init="paper", **options)
     t_an = time.perf_counter()
     info = analyse(res, problem)
     analyse_s = time.perf_counter() - t_an

@@ -564,6 +564,35 @@ def test_interrupt_keeps_the_checkpoint_and_says_how_to_resume(tmp_path, monkeyp
     assert not out.exists() and (tmp_path / "run.partial" / "checkpoint.npz").exists()
 
 
+def test_ctrl_c_between_checkpoints_loses_nothing(tmp_path, monkeypatch):
+    """A real sweep interrupted from its progress bar at generation 10, before its first
+    checkpoint (every 20): the 10 generations are saved, and the resume writes exactly the
+    populations of an uninterrupted run."""
+    from uavjax import run as cli_run
+
+    scen = write_scenario(tmp_path)
+    sizes = ["--runs", "2", "--generations", "20", "--pop-size", "8", "--chunk", "20", "--no-plot"]
+    rc, _, err = main(scen, *sizes, "--out", tmp_path / "whole")
+    assert rc == 0, err
+
+    def ctrl_c(bar, done, total):
+        if done == 10:
+            raise KeyboardInterrupt
+
+    with monkeypatch.context() as m:
+        m.setattr(cli_run.Progress, "__call__", ctrl_c)
+        rc, _, err = main(scen, *sizes, "--out", tmp_path / "cut")
+    assert_one_line(rc, err, f"--resume {tmp_path / 'cut'}", code=130)
+    with np.load(tmp_path / "cut.partial" / "checkpoint.npz") as saved:
+        assert json.loads(bytes(saved["meta"]).decode())["t"] == 10
+    rc, _, err = main("--resume", tmp_path / "cut")
+    assert rc == 0, err
+    with np.load(tmp_path / "whole" / "populations.npz") as a, np.load(tmp_path / "cut" / "populations.npz") as b:
+        assert sorted(a.files) == sorted(b.files)
+        for k in a.files:
+            np.testing.assert_array_equal(a[k], b[k], err_msg=k)
+
+
 def test_interrupt_before_the_first_checkpoint_leaves_the_disk_as_it_was(tmp_path, monkeypatch):
     """Ctrl-C before any checkpoint (say, while compiling): "nothing to resume" is true, so
     the run.partial it had made is gone and a new run into the same folder is not refused."""

@@ -27,6 +27,10 @@ from uavjax.run_folder import FolderError, RunFolder, open_resume, recorded_scen
 EXIT_USAGE = 2
 #: The longest error line printed (a quoted value inside it is cut before that).
 _MAX_LINE = 400
+#: Generations between the progress bar's updates, made by the host between compiled calls:
+#: a bar called from inside the loop would keep the sweep out of the persistent compilation
+#: cache, and every run would compile it afresh.
+REPORT_EVERY = 10
 #: Flags that define the sweep: on ``--resume`` they are refused when they differ from the
 #: saved run (the checkpoint belongs to those settings).
 SWEEP_FLAGS = ("scenario", "algorithm", "runs", "generations", "pop_size", "seed", "literal_g3",
@@ -363,6 +367,8 @@ def _main(argv: list[str]) -> int:
     except BaseException:
         folder.discard_unless_resumable()
         raise
+    finally:
+        folder.release()
 
 
 def _use_cpu_devices(n: int) -> None:
@@ -406,7 +412,8 @@ def _run(args, scen, folder: RunFolder, formats: list[str], argv: list[str]) -> 
     try:
         result = optimize(problem, args.algorithm, pop_size=args.pop_size,
                           generations=args.generations, runs=args.runs, seed=args.seed,
-                          progress=bar if not args.quiet else None, chunk=args.chunk,
+                          progress=bar if not args.quiet else None, report_every=REPORT_EVERY,
+                          chunk=args.chunk,
                           checkpoint_dir=folder.partial, resume=t0 > 0,
                           init="paper" if args.paper_init else "seeded", **extra)
     except (FileNotFoundError, ValueError) as e:

@@ -163,6 +163,13 @@ class RunFolder:
             raise _os_error(self.partial, e) from None
         self._lock_fd = fd
 
+    def release(self) -> None:
+        """Let go of ``partial`` (a process that goes on after the run, such as a caller of
+        ``main`` in Python, would otherwise hold it, and refuse its own ``--resume``)."""
+        fd, self._lock_fd = getattr(self, "_lock_fd", None), None
+        if fd is not None:
+            os.close(fd)  # closing the descriptor drops its flock
+
     def start(self, settings: dict[str, Any]) -> None:
         """Create ``partial``, hold it, and write the run's record into it."""
         try:
