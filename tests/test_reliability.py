@@ -733,8 +733,8 @@ def test_cli_refuses_a_polygon_too_large_for_the_memory(tmp_path, monkeypatch):
     """The same through a zones_file at the default sizes (30 runs of 100: about 36 GB with
     a 400-vertex ring, 0.3 GB without), refused in one line before anything is written or compiled
     (the available memory pinned at 8 GB, so the answer does not depend on this machine)."""
-    pytest.importorskip("pyproj")
-    pytest.importorskip("shapely")
+    import pyproj  # noqa: F401 - the geo extra, part of the test extra: missing, it must fail
+    import shapely  # noqa: F401
     # A 400-vertex ring of 0.05 deg around (-82.3, 36.45), inside the box, off the diagonal.
     ring = _ring(400, -82.3, 36.45, 0.05).tolist()
     (tmp_path / "ring.geojson").write_text(json.dumps(
