@@ -374,9 +374,6 @@ def optimize(
     check_sizes(runs, pop_size, generations, seed, chunk)
     if progress is not None and not callable(progress):
         raise InputError("progress", f"must be callable as progress(done, total), got {short(progress)}")
-    if report_every is not None and (isinstance(report_every, bool) or not isinstance(report_every, (int, np.integer))
-                                     or report_every < 1):
-        raise InputError("report_every", f"must be an integer >= 1, got {short(report_every)}")
     prob = as_problem(problem, constraint_model)
     is_uav, algorithm, hv_ref = _defaults(prob, algorithm, hv_ref)
     if constraint_model is not None and not is_uav:
