@@ -12,8 +12,9 @@ identity there alone. So one subprocess, with ``XLA_FLAGS`` holding only
 ``--xla_force_host_platform_device_count=4`` (the default optimisation level, four CPU
 devices) and ``JAX_PLATFORMS=cpu``, runs every side of every comparison: both sides on the
 same platform, in the same process. Two tiny configurations keep the default level's slower
-compiles to five programs: NSGA-II on CONSTR (population 8, 6 generations, 6 runs, padded to 8
-over the 4 devices when sharded: one scan, sharded one scan, sharded chunks) and ANSGA-III-PPS
+compiles to six programs: NSGA-II on CONSTR (population 8, 6 generations, 6 runs, padded to 8
+over the 4 devices when sharded: one scan, chunks of one generation, sharded one scan, sharded
+chunks) and ANSGA-III-PPS
 on scenario 1 as the CLI runs it (population 8, 6 generations, 6 runs, unsharded: one scan,
 chunked). Each chunked program runs both the interrupted sweep and its resume. NSGA-II is
 interrupted from its progress callback while sharded (so a program with a host callback is
@@ -68,6 +69,8 @@ _CHILD = textwrap.dedent("""
                     **{f"{tag}/hist_{k}": v for k, v in r.history.items()}})
 
     keep("one", run_algorithm(alg, gens, runs=6, seed=0, shard=False))
+    # calls of one generation each: XLA inlines a loop of one trip, so the runner runs two
+    keep("chunk1", run_algorithm(alg, gens, runs=6, seed=0, shard=False, chunk=1))
     keep("sharded", uavjax.optimize(benchmarks.constr(), "nsga2", pop_size=8, generations=gens,
                                     runs=6, seed=0))
 
@@ -169,7 +172,7 @@ def test_sweep_was_sharded_and_padded(child):
     assert all(v.shape[0] == 6 for v in arrays.values())
 
 
-@pytest.mark.parametrize("one,other", [("one", "sharded"), ("one", "resumed"),
+@pytest.mark.parametrize("one,other", [("one", "sharded"), ("one", "resumed"), ("one", "chunk1"),
                                        ("uav_one", "uav_resumed")])
 def test_identical_to_one_scan(child, one, other):
     _, arrays = child

@@ -57,6 +57,19 @@ def test_chunks_equal_one_scan(alg, sweep):
     assert chunked.history["ideal"].shape[:2] == (3, GENS)
 
 
+@pytest.mark.parametrize("reported", [False, True], ids=["chunk1", "ckpt-step1"])
+def test_one_generation_calls_equal_one_scan(alg, sweep, tmp_path, reported):
+    # A compiled call of one generation (chunk 1, or a checkpointed chunk of 5 reported every 2,
+    # whose largest divisor within 2 is 1) must give the bits of one scan: XLA inlines a loop
+    # of one trip, where the step would otherwise fuse and round differently.
+    kw = (dict(chunk=5, report_every=2, progress=lambda d, t: None, checkpoint_dir=str(tmp_path))
+          if reported else dict(chunk=1))
+    res = run_algorithm(alg, GENS, runs=3, seed=7, **kw)
+    np.testing.assert_array_equal(res.decisions, sweep.decisions)
+    for k in sweep.history:
+        np.testing.assert_array_equal(res.history[k], sweep.history[k])
+
+
 def test_progress_called_every_generation(alg):
     # Chunks of 5 (the program of the interrupted run below): the masked generations past the
     # end of the last chunk report nothing.

@@ -9,7 +9,10 @@ ANSGA-III-PPS at XLA's default level, one generation's offspring of 15 runs diff
 same 15 runs' in a 30-run batch in 17 altitudes). Inside a run, generation ``t`` draws its
 randomness from ``fold_in(run_key, t)``, and every chunk runs the same program, so advancing
 in chunks (for progress reports and checkpoints) gives exactly the result of one uninterrupted
-scan, and a resumed sweep ends where an uninterrupted one does.
+scan, and a resumed sweep ends where an uninterrupted one does. A call of one generation runs
+a loop of two trips, the second masked: XLA inlines a loop of one trip into its surroundings,
+where the step can fuse and round otherwise (seen at optimisation level 0: chunks of one
+differed from one scan by 0.37 in a decision).
 
 The loop is compiled once per configuration (ahead of time, so compile and run time are
 measured apart); chunks of a fixed length reuse that one executable, the last one masking the
@@ -237,22 +240,29 @@ def _sweep_functions(algorithm: Algorithm, generations: int, chunk: int, hv_ref,
     def init(init_keys, leaves):
         return jax.vmap(algorithm.init, in_axes=(0, None))(init_keys, data_of(leaves))
 
+    # XLA inlines a loop of one trip into its surroundings, where the step fuses and rounds
+    # otherwise than in a loop: one-generation calls run a loop of two, the second skipped.
+    length = max(chunk, 2)
+
     def advance(state, t, keys, leaves, listener):
         data = data_of(leaves)
+        t_end = t + chunk
 
         def body(carry, _):
             state, t = carry
             gen_keys = jax.vmap(lambda k: jax.random.fold_in(k, t))(keys)
             new = jax.vmap(algorithm.step, in_axes=(0, 0, None))(state, gen_keys, data)
             live = t < generations  # the last chunk may run past the end: keep the state there
+            if length > chunk:
+                live = live & (t < t_end)
             state = jax.lax.cond(live, lambda: new, lambda: state)
             if with_progress:
                 jax.lax.cond(live, lambda: jax.debug.callback(_report, listener, t, generations),
                              lambda: None)
             return (state, t + 1), record(state)
 
-        (state, _), hist = jax.lax.scan(body, (state, t), None, length=chunk)
-        return state, jax.tree_util.tree_map(lambda a: jnp.swapaxes(a, 0, 1), hist)
+        (state, _), hist = jax.lax.scan(body, (state, t), None, length=length)
+        return state, jax.tree_util.tree_map(lambda a: jnp.swapaxes(a[:chunk], 0, 1), hist)
 
     return init, advance
 
