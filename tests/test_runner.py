@@ -2,6 +2,7 @@
 
 import json
 import os
+import re
 import subprocess
 import sys
 
@@ -10,6 +11,7 @@ import numpy as np
 import pytest
 
 from uavjax.engine import benchmarks, registry, runner
+from uavjax.engine.inputs import InputError
 from uavjax.engine.runner import run_algorithm, run_keys
 
 GENS = 12
@@ -183,10 +185,57 @@ def test_host_reports_keep_the_sweep_in_the_persistent_cache(caplog):
     assert advance_hits() == 0
 
 
-def test_bad_report_every_is_a_clear_error(alg):
-    for bad in (0, 2.5, True, "10"):
-        with pytest.raises(ValueError, match="report_every: must be an integer >= 1"):
-            run_algorithm(alg, GENS, runs=2, progress=print, report_every=bad)
+_BAD = [("chunk", 0, "must be >= 1"), ("chunk", -3, "must be >= 1"),
+        ("chunk", "10", "must be an integer"), ("chunk", 2.5, "must be an integer"),
+        ("report_every", 0, "must be >= 1"), ("report_every", True, "must be an integer"),
+        ("report_every", "10", "must be an integer"), ("report_every", 2.5, "must be an integer"),
+        ("seed", 2**32, "must lie in 0..4294967295"), ("seed", -1, "must lie in"),
+        ("seed", 1.5, "must be an integer"), ("seed", "0", "must be an integer"),
+        ("runs", 2.5, "must be an integer"), ("runs", "2", "must be an integer"),
+        ("runs", 0, "must be >= 1"), ("generations", 2.5, "must be an integer"),
+        ("generations", "2", "must be an integer"), ("generations", 0, "must be >= 1"),
+        ("generations", 2**30 + 1, "must be <= 1073741824"),
+        ("hv_ref", [1.1], "must be 2 finite numbers"), ("hv_ref", [1, 2, 3], "must be 2 finite"),
+        ("hv_ref", [1.0, float("nan")], "must be finite"), ("hv_ref", "a", "must be finite"),
+        ("progress", 5, "must be callable"), ("checkpoint_dir", 5, "must be a path"),
+        ("resume", "yes", "must be True or False")]
+
+
+@pytest.mark.parametrize("field,bad,what", _BAD, ids=[f"{f}={b!r}" for f, b, _ in _BAD])
+def test_bad_arguments_are_one_clear_error_before_anything_runs(alg, tmp_path, field, bad, what):
+    # Engine callers get optimize's checks: a float or a string is refused, not truncated or
+    # met by a TypeError deep in JAX; a seed outside 32 bits is refused, not aliased to
+    # another; a reference point of the wrong length is refused, not broadcast. Nothing is
+    # written: the checkpoint folder is made at the first save.
+    ckpt = tmp_path / "ckpt"
+    kw = dict(generations=GENS, runs=2, progress=lambda d, t: None, checkpoint_dir=str(ckpt))
+    kw[field] = bad
+    with pytest.raises(InputError, match=f"^{field}: {re.escape(what)}") as e:
+        run_algorithm(alg, **kw)
+    assert e.value.field == field and "\n" not in str(e.value)
+    assert not ckpt.exists()
+
+
+def test_hv_ref_is_checked_against_the_problem_before_tracing(alg):
+    # With the problem given its length is checked at once; without, while tracing (above).
+    with pytest.raises(InputError, match="^hv_ref: must be 2 finite numbers"):
+        run_algorithm(alg, GENS, runs=2, hv_ref=[1.1], problem=benchmarks.constr())
+
+
+def test_a_checkpoint_path_that_is_a_file_is_refused(alg, tmp_path):
+    f = tmp_path / "file"
+    f.write_text("x")
+    with pytest.raises(InputError, match="^checkpoint_dir: .* is a file, not a folder"):
+        run_algorithm(alg, GENS, runs=2, checkpoint_dir=str(f))
+    assert f.read_text() == "x"
+
+
+@pytest.mark.parametrize("name", ["nsga2", "nsga3", "ansga3-pps-generic"])
+def test_build_refuses_a_population_below_four(name):
+    with pytest.raises(InputError, match="^pop_size: must be >= 4, got 3"):
+        registry.build(name, benchmarks.constr(), 3, GENS)
+    with pytest.raises(InputError, match="^generations: must be an integer"):
+        registry.build(name, benchmarks.constr(), 8, 2.5)
 
 
 def test_resume_refuses_other_settings(alg, tmp_path):

@@ -23,36 +23,21 @@ import numpy as np
 
 from uavjax.engine import registry
 from uavjax.engine.core import Problem
+from uavjax.engine.inputs import (  # noqa: F401  (InputError and the limits are api's too)
+    GENERATIONS_MAX,
+    MIN_SIZES,
+    SEED_MAX,
+    InputError,
+    check_callbacks,
+    check_hv_ref,
+    check_seed,
+    check_size,
+    short,
+)
 from uavjax.engine.runner import Result, run_algorithm
 
-#: The seed becomes a 32-bit key: larger or negative seeds would alias others.
-SEED_MAX = 2**32 - 1
-#: Generation counters are int32 inside the compiled loop.
-GENERATIONS_MAX = 2**30
-#: The smallest sizes an algorithm can run with.
-MIN_SIZES = {"runs": 1, "pop_size": 4, "generations": 1, "chunk": 1}
 #: Default sizes: the memory message names the size furthest above its default.
 DEFAULT_SIZES = {"runs": 30, "pop_size": 100, "generations": 500}
-
-
-class InputError(ValueError):
-    """Bad input: ``field`` names what is wrong (``"runs"``, ``"scenario.start"``...)."""
-
-    def __init__(self, field: str, what: str) -> None:
-        super().__init__(f"{field}: {what}")
-        self.field = field
-        self.what = what
-
-    def __reduce__(self):
-        # Rebuilt from its two fields, so that it crosses a process pool as itself.
-        return (type(self), (self.field, self.what))
-
-
-def short(value: Any, limit: int = 60) -> str:
-    """``repr(value)`` cut to about ``limit`` characters, so that a message stays one
-    readable line whatever the user passed."""
-    text = repr(value)
-    return text if len(text) <= limit else text[: limit - 3] + "..."
 
 
 def check_sizes(runs: Any, pop_size: Any, generations: Any, seed: Any, chunk: Any = None) -> None:
@@ -61,20 +46,10 @@ def check_sizes(runs: Any, pop_size: Any, generations: Any, seed: Any, chunk: An
     ``runs >= 1``, ``pop_size >= 4``, ``1 <= generations <= 2**30``, ``0 <= seed < 2**32``,
     ``chunk >= 1`` (or ``None``). Sizes too large for the memory are :func:`check_memory`'s.
     """
-    values = {"runs": runs, "pop_size": pop_size, "generations": generations, "chunk": chunk}
-    for label, value in values.items():
-        if label == "chunk" and value is None:
-            continue
-        if not isinstance(value, (int, np.integer)) or isinstance(value, (bool, np.bool_)):
-            raise InputError(label, f"must be an integer, got {short(value)}")
-        if value < MIN_SIZES[label]:
-            raise InputError(label, f"must be >= {MIN_SIZES[label]}, got {value}")
-    if generations > GENERATIONS_MAX:
-        raise InputError("generations", f"must be <= {GENERATIONS_MAX}, got {generations}")
-    if not isinstance(seed, (int, np.integer)) or isinstance(seed, (bool, np.bool_)):
-        raise InputError("seed", f"must be an integer, got {short(seed)}")
-    if not 0 <= seed <= SEED_MAX:
-        raise InputError("seed", f"must lie in 0..{SEED_MAX} (the key takes a 32-bit seed), got {short(seed, 40)}")
+    for label, value in (("runs", runs), ("pop_size", pop_size), ("generations", generations)):
+        check_size(label, value)
+    check_size("chunk", chunk, optional=True)
+    check_seed(seed)
 
 
 #: float32 values one member holds per segment and polygon vertex (the polygon kernels of
@@ -372,32 +347,18 @@ def optimize(
       InputError: a size, the seed or the scenario is out of range.
     """
     check_sizes(runs, pop_size, generations, seed, chunk)
-    if progress is not None and not callable(progress):
-        raise InputError("progress", f"must be callable as progress(done, total), got {short(progress)}")
+    check_callbacks(progress, checkpoint_dir, resume)
     prob = as_problem(problem, constraint_model)
     is_uav, algorithm, hv_ref = _defaults(prob, algorithm, hv_ref)
     if constraint_model is not None and not is_uav:
         raise InputError("constraint_model", "applies to UAV scenarios only, not to a generic Problem")
-    hv_ref = _check_hv_ref(hv_ref, prob.n_obj)
+    hv_ref = check_hv_ref(hv_ref, prob.n_obj)
     check_memory(runs, pop_size, generations, prob.n_var, prob.scenario if is_uav else None)
     prob = with_init(prob, init, pop_size)
     alg = registry.build(algorithm, prob, pop_size, generations, **options)
     return run_algorithm(alg, generations, runs, seed, keys=keys, hv_ref=hv_ref, progress=progress,
                          report_every=report_every, chunk=chunk, checkpoint_dir=checkpoint_dir, resume=resume,
                          settings=_settings(prob, pop_size, options, init), problem=prob)
-
-
-def _check_hv_ref(hv_ref: Any, n_obj: int) -> np.ndarray | None:
-    """``hv_ref`` as ``n_obj`` finite float32 numbers (or ``None``), else :class:`InputError`."""
-    if hv_ref is None:
-        return None
-    try:
-        ref = np.asarray(hv_ref, np.float64)
-    except (TypeError, ValueError):
-        raise InputError("hv_ref", f"must be {n_obj} finite numbers, got {short(hv_ref)}") from None
-    if ref.shape != (n_obj,) or not np.all(np.isfinite(ref.astype(np.float32))):
-        raise InputError("hv_ref", f"must be {n_obj} finite numbers (one per objective), got {short(hv_ref)}")
-    return ref.astype(np.float32)
 
 
 def _defaults(prob: Problem, algorithm: str | None, hv_ref: Any) -> tuple[bool, str, Any]:

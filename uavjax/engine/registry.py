@@ -19,6 +19,7 @@ from collections.abc import Callable
 from uavjax.algorithms.uav import ALGORITHMS as _UAV
 from uavjax.engine.algorithms import ALGORITHMS as _GENERIC
 from uavjax.engine.core import Algorithm, Problem
+from uavjax.engine.inputs import check_size
 from uavjax.engine.options import OptionError
 
 ALGORITHMS: dict[str, Callable[..., Algorithm]] = {**_GENERIC, **_UAV}
@@ -38,6 +39,8 @@ def build(name: str, problem: Problem, pop_size: int, generations: int, /, **opt
     """Build the algorithm registered as ``name`` for ``problem``."""
     if name not in ALGORITHMS:
         raise ValueError(f"unknown algorithm {name!r}; valid names: {', '.join(names())}")
+    check_size("pop_size", pop_size)
+    check_size("generations", generations)
     for k, v in options.items():
         if isinstance(v, float) and not math.isfinite(v):
             raise ValueError(f"algorithm {name!r}: option {k} must be finite, got {v}")

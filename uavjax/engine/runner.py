@@ -41,6 +41,14 @@ import numpy as np
 from jax.sharding import NamedSharding, PartitionSpec
 
 from uavjax.engine.core import Algorithm, Population, Problem
+from uavjax.engine.inputs import (
+    InputError,
+    check_callbacks,
+    check_hv_ref,
+    check_seed,
+    check_size,
+    short,
+)
 from uavjax.provenance import atomic_write_npz
 
 
@@ -96,6 +104,9 @@ def _generic_record(pop: Population, hv_ref: np.ndarray | None) -> dict:
     if hv_ref is not None:
         from uavjax.metrics import platemo_hv
 
+        if np.shape(hv_ref) != pop.f.shape[-1:]:  # a static shape: refused while tracing
+            raise InputError("hv_ref", f"must be {pop.f.shape[-1]} finite numbers (one per "
+                                       f"objective), got {np.asarray(hv_ref).tolist()}")
         rec["hv"] = platemo_hv(pop.f, pop.cv, jnp.asarray(hv_ref, jnp.float32))
     return rec
 
@@ -104,11 +115,12 @@ class _Checkpoint:
     """Atomic checkpoints of the sweep state after each chunk."""
 
     def __init__(self, directory: str, settings: dict) -> None:
+        if os.path.exists(directory) and not os.path.isdir(directory):
+            raise InputError("checkpoint_dir", f"{short(os.fspath(directory))} is a file, not a folder")
         self.directory = directory
         self.fingerprint = _fingerprint(settings)
         # Kept beside the fingerprint, so that a refused resume can say what differs.
         self.settings = json.loads(json.dumps(settings, sort_keys=True, default=str))
-        os.makedirs(directory, exist_ok=True)
         self.path = os.path.join(directory, "checkpoint.npz")
 
     def save(self, t: int, state: Any, history: list[dict]) -> None:
@@ -117,6 +129,7 @@ class _Checkpoint:
         if history:
             hist = {k: np.concatenate([h[k] for h in history], axis=1) for k in history[0]}
             arrays.update({f"hist_{k}": v for k, v in hist.items()})
+        os.makedirs(self.directory, exist_ok=True)  # at the first save: a refused call makes none
         meta = json.dumps({"t": t, "fingerprint": self.fingerprint, "n_leaves": len(leaves),
                            "settings": self.settings})
         atomic_write_npz(self.path, compress=False, meta=np.frombuffer(meta.encode(), dtype=np.uint8),
@@ -470,16 +483,13 @@ class _Sweep(NamedTuple):
 def _plan(algorithm: Algorithm, generations: int, runs: int, seed: int, keys, data, hv_ref,
           chunk: int | None, checkpoint_dir: str | None, settings: dict | None,
           shard: bool) -> _Sweep:
-    """Check the sizes and lay the sweep out: chunk length, mesh, keys and data leaves."""
-    for label, value in (("generations", generations), ("runs", runs)):
-        if value < 1:
-            raise ValueError(f"{label} must be >= 1, got {value}")
+    """Lay the sweep out: chunk length, mesh, keys and data leaves."""
     settings = dict(settings or {})
     # The HV record's reference point too: a resume under another would mix two records.
     settings.update(algorithm=algorithm.name, runs=runs, seed=seed, generations=generations,
                     hv_ref=None if hv_ref is None else np.asarray(hv_ref, np.float32).tolist())
     chunk = (50 if checkpoint_dir else generations) if chunk is None else chunk
-    chunk = max(1, min(int(chunk), generations))
+    chunk = min(chunk, generations)
     mesh, padded = _mesh_for(runs) if shard else (None, runs)
     given = keys is not None
     keys, init_keys = _sweep_keys(keys, seed, runs, padded, mesh)
@@ -548,10 +558,13 @@ def run_algorithm(
         algorithm object of that name they pass (without one, only calls with this same
         ``algorithm`` object reuse it).
     """
-    if report_every is not None and (isinstance(report_every, bool)
-                                     or not isinstance(report_every, (int, np.integer))
-                                     or report_every < 1):
-        raise ValueError(f"report_every: must be an integer >= 1, got {report_every!r}")
+    for label, value in (("generations", generations), ("runs", runs)):
+        check_size(label, value)
+    check_seed(seed)
+    check_size("chunk", chunk, optional=True)
+    check_size("report_every", report_every, optional=True)
+    check_callbacks(progress, checkpoint_dir, resume)
+    hv_ref = check_hv_ref(hv_ref, None if problem is None else problem.n_obj)
     sweep = _plan(algorithm, generations, runs, seed, keys, data, hv_ref, chunk, checkpoint_dir,
                   settings, shard)
     if resume and sweep.ckpt is not None:
