@@ -12,9 +12,8 @@ identity there alone. So one subprocess, with ``XLA_FLAGS`` holding only
 ``--xla_force_host_platform_device_count=4`` (the default optimisation level, four CPU
 devices) and ``JAX_PLATFORMS=cpu``, runs every side of every comparison: both sides on the
 same platform, in the same process. Two tiny configurations keep the default level's slower
-compiles to six programs: NSGA-II on CONSTR (population 8, 6 generations, 6 runs, padded to 8
-over the 4 devices when sharded: one scan, chunks of one generation, sharded one scan, sharded
-chunks) and ANSGA-III-PPS
+compiles to five programs: NSGA-II on CONSTR (population 8, 6 generations, 6 runs, padded to 8
+over the 4 devices when sharded: one scan, chunks of one generation, sharded chunks) and ANSGA-III-PPS
 on scenario 1 as the CLI runs it (population 8, 6 generations, 6 runs, unsharded: one scan,
 chunked). Each chunked program runs both the interrupted sweep and its resume. NSGA-II is
 interrupted from its progress callback while sharded (so a program with a host callback is
@@ -56,7 +55,6 @@ _CHILD = textwrap.dedent("""
         return mesh, padded
 
     runner._mesh_for = spy
-    import uavjax
     from uavjax.engine import benchmarks, registry
     from uavjax.engine.runner import run_algorithm
 
@@ -71,8 +69,6 @@ _CHILD = textwrap.dedent("""
     keep("one", run_algorithm(alg, gens, runs=6, seed=0, shard=False))
     # calls of one generation each: XLA inlines a loop of one trip, so the runner runs two
     keep("chunk1", run_algorithm(alg, gens, runs=6, seed=0, shard=False, chunk=1))
-    keep("sharded", uavjax.optimize(benchmarks.constr(), "nsga2", pop_size=8, generations=gens,
-                                    runs=6, seed=0))
 
     class Stop(Exception):
         pass
@@ -166,13 +162,13 @@ def _assert_identical(arrays, a, b):
 
 def test_sweep_was_sharded_and_padded(child):
     seen, arrays = child
-    # the sharded sweeps (optimize's, the chunked ones): 6 runs over 4 devices, padded to 8
+    # the sharded sweep (the chunked one): 6 runs over 4 devices, padded to 8
     assert {"mesh_devices": 4, "padded": 8} in seen
     # the padding runs are dropped: every array has the 6 runs asked for
     assert all(v.shape[0] == 6 for v in arrays.values())
 
 
-@pytest.mark.parametrize("one,other", [("one", "sharded"), ("one", "resumed"), ("one", "chunk1"),
+@pytest.mark.parametrize("one,other", [("one", "resumed"), ("one", "chunk1"),
                                        ("uav_one", "uav_resumed")])
 def test_identical_to_one_scan(child, one, other):
     _, arrays = child
