@@ -81,6 +81,17 @@ def check_callbacks(progress: Any, checkpoint_dir: Any, resume: Any) -> None:
         raise InputError("resume", f"must be True or False, got {short(resume)}")
 
 
+def check_sweep(generations: Any, runs: Any, seed: Any, chunk: Any, report_every: Any,
+                progress: Any, checkpoint_dir: Any, resume: Any) -> None:
+    """Every argument of a sweep the runner takes besides the algorithm and its data."""
+    for label, value in (("generations", generations), ("runs", runs)):
+        check_size(label, value)
+    check_seed(seed)
+    check_size("chunk", chunk, optional=True)
+    check_size("report_every", report_every, optional=True)
+    check_callbacks(progress, checkpoint_dir, resume)
+
+
 def check_hv_ref(hv_ref: Any, n_obj: int | None) -> np.ndarray | None:
     """``hv_ref`` as finite float32 numbers, ``n_obj`` of them when ``n_obj`` is known (or
     ``None``), else :class:`InputError`."""

@@ -41,14 +41,7 @@ import numpy as np
 from jax.sharding import NamedSharding, PartitionSpec
 
 from uavjax.engine.core import Algorithm, Population, Problem
-from uavjax.engine.inputs import (
-    InputError,
-    check_callbacks,
-    check_hv_ref,
-    check_seed,
-    check_size,
-    short,
-)
+from uavjax.engine.inputs import InputError, check_hv_ref, check_sweep, short
 from uavjax.provenance import atomic_write_npz
 
 
@@ -558,12 +551,7 @@ def run_algorithm(
         algorithm object of that name they pass (without one, only calls with this same
         ``algorithm`` object reuse it).
     """
-    for label, value in (("generations", generations), ("runs", runs)):
-        check_size(label, value)
-    check_seed(seed)
-    check_size("chunk", chunk, optional=True)
-    check_size("report_every", report_every, optional=True)
-    check_callbacks(progress, checkpoint_dir, resume)
+    check_sweep(generations, runs, seed, chunk, report_every, progress, checkpoint_dir, resume)
     hv_ref = check_hv_ref(hv_ref, None if problem is None else problem.n_obj)
     sweep = _plan(algorithm, generations, runs, seed, keys, data, hv_ref, chunk, checkpoint_dir,
                   settings, shard)
