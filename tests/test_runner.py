@@ -216,6 +216,18 @@ def test_bad_arguments_are_one_clear_error_before_anything_runs(alg, tmp_path, f
     assert not ckpt.exists()
 
 
+def test_numpy_integer_sizes_run_and_checkpoint_as_python_ints(alg, sweep, tmp_path):
+    # NumPy integers pass the checks and become Python ints: the checkpoint's record is JSON,
+    # which refused an int64 generation count at the first save.
+    res = run_algorithm(alg, np.int64(GENS), runs=np.int32(3), seed=np.uint32(7),
+                        chunk=np.int64(5), checkpoint_dir=str(tmp_path))
+    np.testing.assert_array_equal(res.decisions, sweep.decisions)
+    assert all(type(res.settings[k]) is int for k in ("generations", "runs", "seed"))
+    again = run_algorithm(alg, GENS, runs=3, seed=7, chunk=5, checkpoint_dir=str(tmp_path),
+                          resume=True)
+    np.testing.assert_array_equal(again.decisions, sweep.decisions)
+
+
 def test_hv_ref_is_checked_against_the_problem_before_tracing(alg):
     # With the problem given its length is checked at once; without, while tracing (above).
     with pytest.raises(InputError, match="^hv_ref: must be 2 finite numbers"):

@@ -40,16 +40,16 @@ from uavjax.engine.runner import Result, run_algorithm
 DEFAULT_SIZES = {"runs": 30, "pop_size": 100, "generations": 500}
 
 
-def check_sizes(runs: Any, pop_size: Any, generations: Any, seed: Any, chunk: Any = None) -> None:
-    """Raise :class:`InputError` unless every size is an integer in its range.
+def check_sizes(runs: Any, pop_size: Any, generations: Any, seed: Any, chunk: Any = None) -> tuple:
+    """``(runs, pop_size, generations, seed, chunk)`` as Python ints (``chunk`` may be
+    ``None``), or :class:`InputError` unless every size is an integer in its range.
 
     ``runs >= 1``, ``pop_size >= 4``, ``1 <= generations <= 2**30``, ``0 <= seed < 2**32``,
     ``chunk >= 1`` (or ``None``). Sizes too large for the memory are :func:`check_memory`'s.
     """
-    for label, value in (("runs", runs), ("pop_size", pop_size), ("generations", generations)):
-        check_size(label, value)
-    check_size("chunk", chunk, optional=True)
-    check_seed(seed)
+    return (check_size("runs", runs), check_size("pop_size", pop_size),
+            check_size("generations", generations), check_seed(seed),
+            check_size("chunk", chunk, optional=True))
 
 
 #: float32 values one member holds per segment and polygon vertex (the polygon kernels of
@@ -346,7 +346,7 @@ def optimize(
     Raises:
       InputError: a size, the seed or the scenario is out of range.
     """
-    check_sizes(runs, pop_size, generations, seed, chunk)
+    runs, pop_size, generations, seed, chunk = check_sizes(runs, pop_size, generations, seed, chunk)
     check_callbacks(progress, checkpoint_dir, resume)
     prob = as_problem(problem, constraint_model)
     is_uav, algorithm, hv_ref = _defaults(prob, algorithm, hv_ref)

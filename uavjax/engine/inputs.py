@@ -47,27 +47,31 @@ def is_integer(value: Any) -> bool:
     return isinstance(value, (int, np.integer)) and not isinstance(value, (bool, np.bool_))
 
 
-def check_size(label: str, value: Any, optional: bool = False) -> None:
-    """Raise :class:`InputError` unless ``value`` is an integer of at least
-    ``MIN_SIZES[label]`` (``generations`` also at most :data:`GENERATIONS_MAX`); ``None``
-    passes when ``optional``."""
+def check_size(label: str, value: Any, optional: bool = False) -> int | None:
+    """``value`` as a Python int (a NumPy integer would not pass through ``json``), or
+    :class:`InputError` unless it is an integer of at least ``MIN_SIZES[label]``
+    (``generations`` also at most :data:`GENERATIONS_MAX`); ``None`` passes when
+    ``optional``."""
     if optional and value is None:
-        return
+        return None
     if not is_integer(value):
         raise InputError(label, f"must be an integer, got {short(value)}")
     if value < MIN_SIZES[label]:
         raise InputError(label, f"must be >= {MIN_SIZES[label]}, got {value}")
     if label == "generations" and value > GENERATIONS_MAX:
         raise InputError("generations", f"must be <= {GENERATIONS_MAX}, got {value}")
+    return int(value)
 
 
-def check_seed(seed: Any) -> None:
-    """Raise :class:`InputError` unless ``seed`` is an integer in ``0..SEED_MAX``."""
+def check_seed(seed: Any) -> int:
+    """``seed`` as a Python int, or :class:`InputError` unless it is an integer in
+    ``0..SEED_MAX``."""
     if not is_integer(seed):
         raise InputError("seed", f"must be an integer, got {short(seed)}")
     if not 0 <= seed <= SEED_MAX:
         raise InputError("seed", f"must lie in 0..{SEED_MAX} (the key takes a 32-bit seed), "
                                  f"got {short(seed, 40)}")
+    return int(seed)
 
 
 def check_callbacks(progress: Any, checkpoint_dir: Any, resume: Any) -> None:
@@ -82,14 +86,14 @@ def check_callbacks(progress: Any, checkpoint_dir: Any, resume: Any) -> None:
 
 
 def check_sweep(generations: Any, runs: Any, seed: Any, chunk: Any, report_every: Any,
-                progress: Any, checkpoint_dir: Any, resume: Any) -> None:
-    """Every argument of a sweep the runner takes besides the algorithm and its data."""
-    for label, value in (("generations", generations), ("runs", runs)):
-        check_size(label, value)
-    check_seed(seed)
-    check_size("chunk", chunk, optional=True)
-    check_size("report_every", report_every, optional=True)
+                progress: Any, checkpoint_dir: Any, resume: Any) -> tuple:
+    """Every argument of a sweep the runner takes besides the algorithm and its data; returns
+    ``(generations, runs, seed, chunk, report_every)`` as Python ints (or ``None``)."""
+    sizes = (check_size("generations", generations), check_size("runs", runs), check_seed(seed),
+             check_size("chunk", chunk, optional=True),
+             check_size("report_every", report_every, optional=True))
     check_callbacks(progress, checkpoint_dir, resume)
+    return sizes
 
 
 def check_hv_ref(hv_ref: Any, n_obj: int | None) -> np.ndarray | None:

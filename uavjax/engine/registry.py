@@ -39,8 +39,7 @@ def build(name: str, problem: Problem, pop_size: int, generations: int, /, **opt
     """Build the algorithm registered as ``name`` for ``problem``."""
     if name not in ALGORITHMS:
         raise ValueError(f"unknown algorithm {name!r}; valid names: {', '.join(names())}")
-    check_size("pop_size", pop_size)
-    check_size("generations", generations)
+    pop_size, generations = check_size("pop_size", pop_size), check_size("generations", generations)
     for k, v in options.items():
         if isinstance(v, float) and not math.isfinite(v):
             raise ValueError(f"algorithm {name!r}: option {k} must be finite, got {v}")

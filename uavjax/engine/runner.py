@@ -551,7 +551,8 @@ def run_algorithm(
         algorithm object of that name they pass (without one, only calls with this same
         ``algorithm`` object reuse it).
     """
-    check_sweep(generations, runs, seed, chunk, report_every, progress, checkpoint_dir, resume)
+    generations, runs, seed, chunk, report_every = check_sweep(
+        generations, runs, seed, chunk, report_every, progress, checkpoint_dir, resume)
     hv_ref = check_hv_ref(hv_ref, None if problem is None else problem.n_obj)
     sweep = _plan(algorithm, generations, runs, seed, keys, data, hv_ref, chunk, checkpoint_dir,
                   settings, shard)
