@@ -319,3 +319,26 @@ def test_raster_not_covering_the_box_refused(tmp_path):
     write_tif(tmp_path / "dem.tif", np.ascontiguousarray(z.T), Affine(0.0, D, -84.32, -D, 0.0, 36.55), "EPSG:4326")
     one_line(tmp_path, base_doc(), r"bounds: the mission box \(with its margin: 2 % of the box and two cells of "
              r"[0-9.]+ km, the grid spacing, terrain.resolution\) covers x -84.3.* outside the raster")
+
+
+def test_damaged_or_foreign_rasters_are_one_line_naming_the_file(tmp_path, recwarn):
+    # A TIFF written without a georeference has none; a GeoTIFF cut after its header reads
+    # its georeference but not its pixels; a PNG under a .tif name opens through another GDAL
+    # driver; a stub cut inside its header does not open. Each is one line naming
+    # terrain.file and the file, with no rasterio warning beside it.
+    write_tif(tmp_path / "dem.tif", rough((20, 30)), Affine.identity(), None)
+    recwarn.clear()  # rasterio warns when writing it; reading it must not
+    one_line(tmp_path, base_doc(), r"terrain.file: GeoTIFF '.*dem.tif' has neither a coordinate "
+             r"reference system \(CRS\) nor a geotransform")
+    lonlat_tif(tmp_path / "good.tif")
+    data = (tmp_path / "good.tif").read_bytes()
+    (tmp_path / "dem.tif").write_bytes(data[: len(data) // 3])
+    one_line(tmp_path, base_doc(), r"terrain.file: cannot read the pixels of '.*dem.tif': the file "
+             r"is damaged or cut short \(.*\)")
+    import matplotlib.pyplot as plt
+
+    plt.imsave(tmp_path / "dem.tif", rough((20, 30)), format="png")
+    one_line(tmp_path, base_doc(), r"terrain.file: '.*dem.tif' is a PNG raster, not a GeoTIFF")
+    (tmp_path / "dem.tif").write_bytes(data[:200])
+    one_line(tmp_path, base_doc(), r"terrain.file: cannot read '.*dem.tif' as a GeoTIFF \(")
+    assert not [w for w in recwarn if "Georeferenced" in type(w.message).__name__]

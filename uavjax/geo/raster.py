@@ -16,6 +16,7 @@ height below :data:`VOID_BELOW_M` (an untagged void marker) is an error.
 from __future__ import annotations
 
 import math
+import warnings
 from collections.abc import Callable
 from typing import Any
 
@@ -84,14 +85,25 @@ def read_geotiff(
       fail: builds the exception for ``(field, what)`` (the scenario loader names its file).
     """
     rasterio = require("rasterio", "terrain.type = \"geotiff\"")
-    try:
-        src = rasterio.open(path)
-    except rasterio.errors.RasterioIOError as e:
-        raise fail("terrain.file", f"cannot read {str(path)!r} as a GeoTIFF ({e})") from None
+    with warnings.catch_warnings():
+        # A file without a georeference warns on stderr here; _vertical_unit says so in one line.
+        warnings.simplefilter("ignore", rasterio.errors.NotGeoreferencedWarning)
+        try:
+            src = rasterio.open(path)
+        except rasterio.errors.RasterioIOError as e:
+            raise fail("terrain.file", f"cannot read {str(path)!r} as a GeoTIFF ({e})") from None
     with src:
+        if src.driver != "GTiff":
+            raise fail("terrain.file", f"{str(path)!r} is a {src.driver} raster, not a GeoTIFF; "
+                       "convert it (e.g. gdal_translate -of GTiff IN OUT.tif)")
         unit_m = VERTICAL_UNITS[_vertical_unit(src, path, fail)]
         target = _target_grid(src, frame, lower, upper, resolution, margin, fail)
-        z_file = _resample(src, frame, target, nodata, unit_m, path, fail)
+        try:
+            z_file = _resample(src, frame, target, nodata, unit_m, path, fail)
+        except rasterio.errors.RasterioIOError as e:  # the header read, the pixels did not
+            why = e.__cause__ or e.__context__ or e
+            raise fail("terrain.file", f"cannot read the pixels of {str(path)!r}: the file is "
+                       f"damaged or cut short ({str(why).strip() or type(why).__name__})") from None
     x0, y0, nx, ny, res = target
     # Heights above the datum become heights above the origin (frame.origin[2] is metres,
     # as the exporters read it).
@@ -116,6 +128,9 @@ def _vertical_unit(src: Any, path: Any, fail) -> str:
     """Band 1's vertical unit, a key of :data:`VERTICAL_UNITS`; an error for a file without a
     CRS or with a unit not listed."""
     if src.crs is None:
+        if src.transform.is_identity:  # no georeference at all: a stub, or a file cut short
+            raise fail("terrain.file", f"GeoTIFF {str(path)!r} has neither a coordinate reference "
+                       "system (CRS) nor a geotransform: it is not georeferenced, or is damaged")
         raise fail("terrain.file", f"GeoTIFF {str(path)!r} has no coordinate reference system (CRS); "
                    "georeference it first (e.g. gdal_edit.py -a_srs EPSG:4326)")
     unit = (src.units[0] or "").strip().lower() if src.units else ""
