@@ -411,3 +411,36 @@ def test_a_zones_file_with_a_byte_order_mark_is_read(tmp_path):
     sc_plain = scenarios.load(plain)
     (tmp_path / "z.geojson").write_bytes(b"\xef\xbb\xbf" + polygon_fc(ring).encode())
     assert scenarios.equal(scenarios.load(plain), sc_plain)
+
+
+def test_zones_outside_the_box_are_dropped_and_a_file_of_only_such_zones_is_refused(tmp_path):
+    """A zone file written [lat, lon] (or with an EPSG:4326 crs member in its official lat, lon
+    order) put its zones thousands of km away, and the run planned through the area meant,
+    saying certified. Zones wholly outside the box cannot meet a path and are dropped; a file
+    with nothing left is refused, naming the nearest zone and its distance."""
+    near = [[-84.30, 36.55], [-84.28, 36.55], [-84.28, 36.57], [-84.30, 36.57], [-84.30, 36.55]]
+    far = [[-84.0, 37.0], [-83.9, 37.0], [-83.9, 37.1], [-84.0, 37.1], [-84.0, 37.0]]  # north-east
+    only_near = scenarios.load(mission(tmp_path, polygon_fc(near)))
+    fc = {"type": "FeatureCollection", "features": [
+        {"type": "Feature", "properties": {"name": n}, "geometry": {"type": "Polygon", "coordinates": [r]}}
+        for n, r in (("away", far), ("R-1", near))] + [
+        {"type": "Feature", "properties": {"radius_m": 500.0},
+         "geometry": {"type": "Point", "coordinates": [-83.0, 36.6]}}]}
+    both = scenarios.load(mission(tmp_path, json.dumps(fc)))
+    assert scenarios.equal(both, only_near) and both.polygon_names == ("R-1",)
+    # A circle centred 0.9 km east of the box reaches into it by its 3 km radius: kept.
+    reach = {"type": "FeatureCollection", "features": [
+        {"type": "Feature", "properties": {"radius_m": 3000.0},
+         "geometry": {"type": "Point", "coordinates": [-84.09, 36.60]}}]}
+    radii = np.asarray(scenarios.load(mission(tmp_path, json.dumps(reach))).zones_r)
+    assert np.count_nonzero(radii > 2.9) == 1
+    swapped = [[y, x] for x, y in near]
+    with pytest.raises(ScenarioError, match=(
+            r"zones_file: none of the 1 zones of '.*z.geojson' reaches the mission box: the "
+            r"nearest, feature 0 \('R-1'\), lies [0-9.e+]+ km outside it\. Are its positions "
+            r"\[lon, lat\]")) as e:
+        scenarios.load(mission(tmp_path, polygon_fc(swapped)))
+    assert "\n" not in str(e.value)
+    # swapped, the square lies thousands of km away (in the Southern Ocean)
+    d_km = float(str(e.value).split("lies ")[1].split(" km")[0])
+    assert 5000 < d_km < 20000

@@ -388,7 +388,10 @@ class _GeoInput:
         return self._guard(lambda: read_geotiff(file, fr, lower, upper, nodata=nodata,
                                                 resolution=res, fail=self.f.fail))
 
-    def zone_circles(self) -> list:
+    def zone_circles(self, lower, upper) -> list:
+        """The zones file's circles; its polygons are kept in ``self.zoneset``. Zones wholly
+        outside the mission box are dropped (no path meets them, and each costs the model);
+        a file none of whose zones reaches the box is refused, as most likely misread."""
         if self.zones_file is None:
             return []
         fr = self._frame("zones_file")
@@ -397,7 +400,15 @@ class _GeoInput:
             raise self.f.fail("zones_file", f"file {_missing(file)}: {str(file)!r}")
         from uavjax.geo.zones import load_zones
 
-        self.zoneset = self._guard(load_zones, file, fr, self.f.fail)
+        zs = self._guard(load_zones, file, fr, self.f.fail)
+        self.zoneset, far = zs.reaching(lower, upper)
+        if far and not (self.zoneset.circles or self.zoneset.polygons):
+            d, label = min(far)
+            raise self.f.fail("zones_file", (
+                f"none of the {len(far)} zones of {str(file)!r} reaches the mission box: the "
+                f"nearest, {label}, lies {d:.4g} {self.units} outside it. Are its positions "
+                "[lon, lat] (RFC 7946; a crs member naming EPSG:4326 is read lon, lat too) or "
+                "[easting, northing]? If no zone applies to this mission, leave zones_file out"))
         return list(self.zoneset.circles)
 
     def check_points(self, start, end) -> None:
@@ -652,7 +663,7 @@ def load(path: Any) -> Scenario:
     ter = _read_terrain(f, doc, p, s["units"], geo, s["lower"], s["upper"])
     if s["origin"] is not None and _grid_format(doc) == "matplotlib":
         s.setdefault("placement_warning", placement_warning(MATPLOTLIB_PLACEMENT))
-    zones = zones + geo.zone_circles()
+    zones = zones + geo.zone_circles(s["lower"], s["upper"])
     _check_endpoints(f, s, zones, ter, geo.crs)
     geo.check_points(s["start"], s["end"])
     # The safe model bounds every leg by l_max: N_w - 1 legs must be able to span the trip.

@@ -19,6 +19,7 @@ distinct vertices); an invalid one is refused with shapely's reason and where it
 from __future__ import annotations
 
 import json
+import math
 from collections.abc import Callable
 from typing import Any
 
@@ -49,10 +50,45 @@ class ZoneSet:
     ``names`` of the polygons (the feature's ``name`` property or ``feature <i>``)."""
 
     def __init__(self, circles: list, polygons: list, names: list, circle_names: list,
-                 polygon_names: list) -> None:
+                 polygon_names: list, circle_labels: list | None = None) -> None:
         self.circles, self.polygons, self.names = circles, polygons, names
         # what the exports call them: the feature's name property ("" without one)
         self.circle_names, self.polygon_names = circle_names, polygon_names
+        self.circle_labels = circle_labels if circle_labels is not None else ["a Point zone"] * len(circles)
+
+    def reaching(self, lower: Any, upper: Any) -> tuple[ZoneSet, list[tuple[float, str]]]:
+        """The zones whose bounding box comes within a margin of the box ``lower..upper``
+        (x, y), and for the others ``(distance, label)``, the gap between the two boxes. A
+        zone outside the box cannot meet a path, whose waypoints (and so segments) stay in
+        it; the margin (a thousandth of the box's largest side, plus 1e-5 of its largest
+        coordinate) is far above the excess ``certify`` lets a waypoint have over the box."""
+        lo, hi = np.asarray(lower, np.float64), np.asarray(upper, np.float64)
+        margin = 1e-3 * float(np.max(hi - lo)) + 1e-5 * float(np.max(np.abs(np.r_[lo, hi])))
+
+        def gap(x0, y0, x1, y1):
+            dx = max(lo[0] - x1, x0 - hi[0], 0.0)
+            dy = max(lo[1] - y1, y0 - hi[1], 0.0)
+            d = math.hypot(dx, dy)
+            return d if d > margin else 0.0
+
+        far, keep_c, keep_p = [], [], []
+        for i, (cx, cy, r) in enumerate(self.circles):
+            d = gap(cx - r, cy - r, cx + r, cy + r)
+            if d == 0.0:
+                keep_c.append(i)
+            else:
+                far.append((d, self.circle_labels[i]))
+        for i, ring in enumerate(self.polygons):
+            d = gap(*ring.min(axis=0), *ring.max(axis=0))
+            if d == 0.0:
+                keep_p.append(i)
+            else:
+                far.append((d, self.names[i]))
+        kept = ZoneSet([self.circles[i] for i in keep_c], [self.polygons[i] for i in keep_p],
+                       [self.names[i] for i in keep_p], [self.circle_names[i] for i in keep_c],
+                       [self.polygon_names[i] for i in keep_p],
+                       [self.circle_labels[i] for i in keep_c])
+        return kept, far
 
 
 #: Largest distance (metres) between a zone's true edge and the ring the model is given. 0.5 m
@@ -222,7 +258,7 @@ def load_zones(path: Any, frame: LocalFrame, fail: Callable[[str, str], Exceptio
     src_crs = _source_crs(doc, path, fail)
     feats = _features(doc, path, fail)
     geographic = bool(src_crs.is_geographic)
-    circles, polys, names, circle_names, polygon_names = [], [], [], [], []
+    circles, polys, names, circle_names, polygon_names, circle_labels = [], [], [], [], [], []
     for i, ft in enumerate(feats):
         if not isinstance(ft, dict):
             raise fail("zones_file", f"zones_file {str(path)!r} feature {i}: not a GeoJSON Feature object, got {_quote(ft)}")
@@ -264,6 +300,7 @@ def load_zones(path: Any, frame: LocalFrame, fail: Callable[[str, str], Exceptio
             circles.append((float(x[0]) / frame.scale, float(y[0]) / frame.scale,
                             covering_radius(float(x[0]), float(r)) / frame.scale))
             circle_names.append(shown)
+            circle_labels.append(label)
             continue
         if geom.geom_type not in ("Polygon", "MultiPolygon"):
             raise fail("zones_file", f"{where}: geometry {geom.geom_type} is not a zone (Point with radius_m, Polygon or MultiPolygon)")
@@ -282,4 +319,4 @@ def load_zones(path: Any, frame: LocalFrame, fail: Callable[[str, str], Exceptio
             polys.append(_ring_ccw(_grown(local, ZONE_GROWTH_M / frame.scale)))
             names.append(label + (f" part {k}" if len(parts) > 1 else ""))
             polygon_names.append(shown + (f" part {k}" if shown and len(parts) > 1 else ""))
-    return ZoneSet(circles, polys, names, circle_names, polygon_names)
+    return ZoneSet(circles, polys, names, circle_names, polygon_names, circle_labels)
