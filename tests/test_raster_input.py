@@ -342,3 +342,53 @@ def test_damaged_or_foreign_rasters_are_one_line_naming_the_file(tmp_path, recwa
     (tmp_path / "dem.tif").write_bytes(data[:200])
     one_line(tmp_path, base_doc(), r"terrain.file: cannot read '.*dem.tif' as a GeoTIFF \(")
     assert not [w for w in recwarn if "Georeferenced" in type(w.message).__name__]
+
+
+def _unwrapped_surface(tif: Path, fr, x, y, centre_lon: float) -> np.ndarray:
+    """:func:`source_surface` for a geographic raster whose longitudes leave -180..180: PROJ's
+    longitudes are put within half a turn of ``centre_lon`` here, by the test's own modulo."""
+    with rasterio.open(tif) as src:
+        z = src.read(1).astype(np.float64)
+        t, crs = src.transform, src.crs
+    tr = pyproj.Transformer.from_crs(fr.crs, pyproj.CRS.from_wkt(crs.to_wkt()), always_xy=True)
+    sx, sy = tr.transform(np.asarray(x) * 1000.0, np.asarray(y) * 1000.0)
+    sx = (np.asarray(sx) - centre_lon + 180.0) % 360.0 + centre_lon - 180.0
+    inv = ~t
+    u, v = inv.a * sx + inv.b * sy + inv.c - 0.5, inv.d * sx + inv.e * sy + inv.f - 0.5
+    i, j = np.floor(v).astype(int), np.floor(u).astype(int)
+    assert i.min() >= 0 and j.min() >= 0 and i.max() < z.shape[0] - 1 and j.max() < z.shape[1] - 1
+    a, b = u - j, v - i
+    return ((z[i, j] * (1 - a) + z[i, j + 1] * a) * (1 - b)
+            + (z[i + 1, j] * (1 - a) + z[i + 1, j + 1] * a) * b)
+
+
+@pytest.mark.parametrize("lon0", [179.8, -180.2], ids=["east-of-180", "west-of-minus-180"])
+def test_geographic_raster_across_the_antimeridian(tmp_path, lon0):
+    # GDAL writes a raster across 180 in continuous longitudes (179.8..180.2, or
+    # -180.2..-179.8); PROJ gives the box's in -180..180, so the box seemed to span the globe
+    # and was refused. Read where it is, the model is an envelope of the file there.
+    origin = (51.95, 180.0 if lon0 > 0 else -180.0, 0.0)
+    r, c = np.mgrid[0:144, 0:480]
+    z = 600.0 + 150.0 * np.sin(c / 9.0) * np.cos(r / 7.0)  # smooth: the envelope hugs it
+    tif = write_tif(tmp_path / "dem.tif", z, Affine(D, 0.0, lon0, 0.0, -D, 52.05), "EPSG:4326")
+    doc = base_doc(origin={"lat": origin[0], "lon": origin[1], "alt": 0.0},
+                   path={"start": [-4.0, 1.0, 0.9], "end": [4.0, 2.0, 1.2], "n_waypoints": 8,
+                         "n_samples_safe": 20},
+                   bounds={"lower": [-5.0, 0.0, 0.0], "upper": [5.0, 4.0, 3.0]})
+    sc = scenarios.load(write_doc(tmp_path, doc))
+    fr = frame(origin, "km")
+    rng = np.random.default_rng(2)
+    x, y = rng.uniform(-5.0, 5.0, 20000), rng.uniform(0.0, 4.0, 20000)
+    ref = _unwrapped_surface(tif, fr, x, y, lon0 + 0.2)
+    assert np.min(model_m(sc, x, y) - ref) >= -TOL_M
+    assert np.max(model_m(sc, x, y) - ref) < 5.0  # this file's surface, not another place's
+
+
+def test_raster_in_0_to_360_longitudes_equals_the_same_in_minus_180_to_180(tmp_path):
+    z = rough((144, 180))
+    lonlat_tif(tmp_path / "dem.tif", z)
+    west = load(tmp_path)
+    write_tif(tmp_path / "east.tif", z, Affine(D, 0.0, -84.32 + 360.0, 0.0, -D, 36.6), "EPSG:4326")
+    east = load(tmp_path, tif_name="east.tif", toml="east.toml")
+    np.testing.assert_allclose(np.asarray(east.terrain.z), np.asarray(west.terrain.z), atol=1e-6)
+    np.testing.assert_array_equal(np.asarray(east.terrain.x), np.asarray(west.terrain.x))

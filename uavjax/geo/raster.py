@@ -193,9 +193,19 @@ def _target_grid(src: Any, frame: LocalFrame, lower: Any, upper: Any, resolution
     return x0, y0, nx, ny, res
 
 
-def _to_source(frame: LocalFrame, crs: Any):
+def _centre_lon(src: Any) -> float | None:
+    """The raster's middle longitude, for a raster in a geographic CRS (else ``None``)."""
+    if not src.crs.is_geographic:
+        return None
+    cx, _ = _apply(src.transform, np.array([src.width / 2]), np.array([src.height / 2]))
+    return float(cx[0])
+
+
+def _to_source(frame: LocalFrame, crs: Any, centre_lon: float | None = None):
     """``f(x, y)``: local coordinates (frame units) -> the file's CRS, an error for points
-    PROJ cannot convert."""
+    PROJ cannot convert. PROJ gives longitudes in -180..180; with ``centre_lon`` (a
+    geographic raster's middle) each is moved by whole turns to the nearest to it, so a
+    raster written in continuous longitudes across 180, or in 0..360, is read where it is."""
     pyproj = require("pyproj", "GeoTIFF terrain")
     t = pyproj.Transformer.from_crs(frame.crs, pyproj.CRS.from_user_input(crs.to_wkt()), always_xy=True)
 
@@ -204,6 +214,8 @@ def _to_source(frame: LocalFrame, crs: Any):
         u, v = np.asarray(u, np.float64), np.asarray(v, np.float64)
         if not (np.isfinite(u).all() and np.isfinite(v).all()):
             raise GeoError("bounds: PROJ cannot convert the mission box into the GeoTIFF's CRS")
+        if centre_lon is not None:
+            u = u + 360.0 * np.round((centre_lon - u) / 360.0)
         return u, v
 
     return f
@@ -224,7 +236,7 @@ def _read_window(src: Any, frame: LocalFrame, target: tuple, unit_m: float, path
     t = np.linspace(0.0, 1.0, 65)
     bx = np.concatenate([x0 + (x1 - x0) * t, np.full(65, x1), x1 - (x1 - x0) * t, np.full(65, x0)])
     by = np.concatenate([np.full(65, y0), y0 + (y1 - y0) * t, np.full(65, y1), y1 - (y1 - y0) * t])
-    sx, sy = _to_source(frame, src.crs)(bx, by)
+    sx, sy = _to_source(frame, src.crs, _centre_lon(src))(bx, by)
     col, row = _apply(~src.transform, sx, sy)
     if col.min() < 0 or row.min() < 0 or col.max() > src.width or row.max() > src.height:
         cx, cy = _apply(src.transform, np.array([0, src.width, 0, src.width]), np.array([0, 0, src.height, src.height]))
@@ -288,7 +300,8 @@ def _bilinear(data: np.ndarray, fc: np.ndarray, fr: np.ndarray) -> np.ndarray:
     return top * (1 - tr) + bot * tr
 
 
-def _envelope(data: np.ndarray, wt: Any, frame: LocalFrame, crs: Any, target: tuple) -> np.ndarray:
+def _envelope(data: np.ndarray, wt: Any, frame: LocalFrame, crs: Any, target: tuple,
+              centre_lon: float | None = None) -> np.ndarray:
     """Node heights ``(ny, nx)`` (rows south to north) whose bilinear surface lies on or
     above the file's own surface ``S`` (GDAL's convention: bilinear between pixel centres,
     in the file's CRS) everywhere in the grid.
@@ -306,7 +319,7 @@ def _envelope(data: np.ndarray, wt: Any, frame: LocalFrame, crs: Any, target: tu
     x0, y0, nx, ny, res = target
     xs, ys = x0 + res * np.arange(nx), y0 + res * np.arange(ny)
     X, Y = np.meshgrid(xs, ys)
-    sx, sy = _to_source(frame, crs)(X, Y)
+    sx, sy = _to_source(frame, crs, centre_lon)(X, Y)
     col, row = _apply(~wt, sx, sy)
     fc, fr = col - 0.5, row - 0.5  # pixel-centre coordinates: pixel (r, c) is at (c, r)
     b0 = _bilinear(data, fc, fr)
@@ -508,7 +521,7 @@ def _resample(src: Any, frame: LocalFrame, target: tuple, nodata, unit_m: float,
     data, wt = _read_window(src, frame, target, unit_m, path, fail)
     if nodata != "error":
         data = np.where(np.isnan(data), float(nodata), data)
-    return _envelope(data, wt, frame, src.crs, target)
+    return _envelope(data, wt, frame, src.crs, target, _centre_lon(src))
 
 
 def _fmt(b: tuple) -> str:
