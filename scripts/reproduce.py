@@ -39,6 +39,7 @@ import os
 import platform
 import shlex
 import sys
+import tempfile
 import time
 from typing import Any
 
@@ -1403,8 +1404,17 @@ def report_clearance(rows: list[dict[str, Any]], w) -> None:
 
 # --------------------------------------------------------------------------- main
 
+class _Parser(argparse.ArgumentParser):
+    """argparse that reports a bad argument in one line, exit status 2 (its usage block is
+    for --help)."""
+
+    def error(self, message: str):
+        print(f"error: {message} (see --help)", file=sys.stderr)
+        sys.exit(2)
+
+
 def _parse(argv: list[str] | None) -> argparse.Namespace:
-    p = argparse.ArgumentParser(prog="python scripts/reproduce.py", description=__doc__.split("\n")[0])
+    p = _Parser(prog="python scripts/reproduce.py", description=__doc__.split("\n")[0])
     p.add_argument("--runs", type=int, default=30)
     p.add_argument("--generations", type=int, default=500)
     p.add_argument("--pop-size", type=int, default=100)
@@ -1450,7 +1460,8 @@ def _parse(argv: list[str] | None) -> argparse.Namespace:
         p.error(f"--only: unknown table {bad[0]!r}; valid: {', '.join(tables_spec())}")
     a.keys = [s for s in (a.keys or "").split(",") if s] or None
     cands = configurations(a.only, [r for r in READINGS])
-    for opt, valid in (("algorithms", {c["algorithm"] for c in cands}), ("scenarios", SCENARIOS)):
+    for opt, valid in (("algorithms", {c["algorithm"] for c in cands}),
+                       ("scenarios", {c["scenario"] for c in cands})):
         val = [s for s in (getattr(a, opt) or "").split(",") if s] or None
         bad = [s for s in (val or []) if s not in valid]
         if bad:
@@ -1465,7 +1476,43 @@ def _parse(argv: list[str] | None) -> argparse.Namespace:
     bad = [k for k in (a.keys or []) if k not in known]
     if bad:
         p.error(f"--keys: {bad[0]!r} is not a configuration of the selected tables and readings")
+    if not selected(a):
+        # Run, it would rewrite OUT's tables and report with no rows.
+        p.error("the selection (--only, --readings, --keys, --algorithms, --scenarios) matches "
+                "no configuration")
+    why = _out_problem(a.out)
+    if why:
+        p.error(f"--out: {why}")
     return a
+
+
+def selected(a: argparse.Namespace) -> list[dict]:
+    """The configurations the parsed flags select, in table order."""
+    return [c for c in configurations(a.only, a.readings)
+            if (a.keys is None or c["key"] in a.keys)
+            and (a.algorithms is None or c["algorithm"] in a.algorithms)
+            and (a.scenarios is None or c["scenario"] in a.scenarios)]
+
+
+def _out_problem(out: str) -> str:
+    """Why ``out`` cannot be the output folder (``""`` if it can): it is empty, a file, below
+    a file, or in a folder nothing can be written to (tried with a temporary file, which
+    leaves nothing: permission bits do not bind root, an immutable folder does)."""
+    if not out:
+        return "empty path"
+    if os.path.exists(out) and not os.path.isdir(out):
+        return f"{out!r} is a file, not a folder"
+    probe = os.path.abspath(out)
+    while not os.path.exists(probe):
+        probe = os.path.dirname(probe)
+    if not os.path.isdir(probe):
+        return f"{probe!r} is a file, so {out!r} cannot be made below it"
+    try:
+        with tempfile.TemporaryFile(dir=probe):
+            pass
+    except OSError as e:
+        return f"cannot write in {probe!r} ({e.strerror or e})"
+    return ""
 
 
 #: XLA flags of every process of a reproduction (the main one and the workers alike, so that
@@ -1490,6 +1537,22 @@ FAST_COMPILE_FLAGS = (FAST_COMPILE_FLAG, "--xla_cpu_use_fusion_emitters=false",
                       "--xla_cpu_parallel_codegen_split_count=1")
 
 
+def _memory_problem(cfgs: list[dict], args: argparse.Namespace) -> str:
+    """The one-line reason the sizes do not fit in memory for some selected scenario (``""``
+    if they fit), checked before anything is written or a worker starts."""
+    from uavjax.algorithms.uav import UAVProblem
+    from uavjax.api import InputError, check_memory
+
+    for cfg in {(c["scenario"], c["model"], c["reading"]): c for c in cfgs}.values():
+        scen = _scenario(cfg)
+        try:
+            check_memory(args.runs, args.pop_size, args.generations, UAVProblem(scen).n_var, scen)
+        except InputError as e:
+            flag = {"runs": "--runs", "pop_size": "--pop-size", "generations": "--generations"}
+            return f"{flag.get(e.field, e.field)}: {e.what} ({cfg['scenario']}, {cfg['model']} model)"
+    return ""
+
+
 def main(argv: list[str] | None = None) -> int:
     args = _parse(argv)
     if "jax" in sys.modules:
@@ -1505,11 +1568,12 @@ def main(argv: list[str] | None = None) -> int:
     t0 = time.perf_counter()
     started = time.strftime("%Y-%m-%dT%H:%M:%S%z")
     load0 = os.getloadavg()
+    cfgs = selected(args)
+    why = _memory_problem(cfgs, args)
+    if why:
+        print(f"error: {why}", file=sys.stderr)
+        return 2
     os.makedirs(args.out, exist_ok=True)
-    cfgs = [c for c in configurations(args.only, args.readings)
-            if (args.keys is None or c["key"] in args.keys)
-            and (args.algorithms is None or c["algorithm"] in args.algorithms)
-            and (args.scenarios is None or c["scenario"] in args.scenarios)]
     if args.keep_order and args.keys:
         cfgs.sort(key=lambda c: args.keys.index(c["key"]))
     print(f"{len(cfgs)} configurations, {args.runs} runs x {args.generations} generations each, "

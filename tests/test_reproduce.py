@@ -481,7 +481,44 @@ def test_figures_drawn_by_workers_equal_those_drawn_in_process(out, tmp_path):
 def test_bad_arguments_are_refused_before_any_work(argv, needle, capsys):
     with pytest.raises(SystemExit) as e:
         rep._parse(argv)
-    assert e.value.code == 2 and needle in capsys.readouterr().err
+    err = capsys.readouterr().err
+    assert e.value.code == 2 and needle in err and err.count("\n") == 1  # one line, no usage
+
+
+def test_a_bad_out_or_an_empty_selection_is_refused_and_leaves_the_disk_alone(tmp_path, capsys):
+    # A file, a path below one, an empty path: tracebacks from os.makedirs before; a selection
+    # matching nothing ran and rewrote OUT's tables with no rows.
+    (tmp_path / "f").write_text("x")
+    done = tmp_path / "done"
+    done.mkdir()
+    (done / "tables.csv").write_text("rows")
+    base = ["--only", "table5", "--no-figures", "--quiet"]
+    for argv, needle in ((["--out", str(tmp_path / "f")], "--out: '" + str(tmp_path / "f") + "' is a file"),
+                         (["--out", str(tmp_path / "f" / "sub")], "is a file, so"),
+                         (["--out", ""], "--out: empty path"),
+                         (["--out", str(done), "--readings", "intended", "--scenarios", "scenario1"],
+                          "--scenarios: 'scenario1' is not in the selected tables; valid: scenario2"),
+                         (["--out", str(done), "--readings", "intended", "--algorithms", "nsga2-pm",
+                           "--keys", "intended__scenario2__ansga3-pps__paper"],
+                          "the selection (--only, --readings, --keys, --algorithms, --scenarios) "
+                          "matches no configuration")):
+        with pytest.raises(SystemExit) as e:
+            rep._parse(base + argv)
+        err = capsys.readouterr().err
+        assert e.value.code == 2 and needle in err and err.count("\n") == 1, err
+    assert sorted(os.listdir(tmp_path)) == ["done", "f"] and (tmp_path / "f").read_text() == "x"
+    assert os.listdir(done) == ["tables.csv"] and (done / "tables.csv").read_text() == "rows"
+
+
+def test_sizes_beyond_the_memory_are_one_line_before_anything_is_written(tmp_path, capsys):
+    out = tmp_path / "huge"
+    code = rep.main(["--out", str(out), "--only", "table5", "--keys",
+                     "intended__scenario2__ansga3-pps__paper", "--runs", "100000000",
+                     "--generations", "3", "--pop-size", "16", "--no-figures", "--quiet"])
+    # (in this process jax is imported already, which main says first)
+    err = capsys.readouterr().err.replace("warning: jax already imported; XLA flags not applied\n", "")
+    assert code == 2 and err.startswith("error: --runs: the sweep needs about ") and err.count("\n") == 1
+    assert not out.exists()
 
 
 def test_input_error_crosses_a_process_pool_as_itself():
