@@ -444,3 +444,22 @@ def test_zones_outside_the_box_are_dropped_and_a_file_of_only_such_zones_is_refu
     # swapped, the square lies thousands of km away (in the Southern Ocean)
     d_km = float(str(e.value).split("lies ")[1].split(" km")[0])
     assert 5000 < d_km < 20000
+
+
+def test_a_start_inside_a_zones_file_circle_names_the_feature(tmp_path):
+    # It was called zones[1], a TOML entry that does not exist (the file's circles follow the
+    # TOML's zones in the model's list).
+    fc = {"type": "FeatureCollection", "features": [
+        {"type": "Feature", "properties": {"name": "far"}, "geometry": {"type": "Polygon", "coordinates": [
+            [[-84.30, 36.55], [-84.28, 36.55], [-84.28, 36.57], [-84.30, 36.57], [-84.30, 36.55]]]}},
+        {"type": "Feature", "properties": {"name": "mast", "radius_m": 300.0},
+         "geometry": {"type": "Point", "coordinates": [-84.2505, 36.6001]}}]}
+    p = mission(tmp_path, json.dumps(fc), zones=[{"x": -84.15, "y": 36.65, "r": 0.4}])
+    with pytest.raises(ScenarioError, match=r"path.start: lies inside no-fly zone feature 1 "
+                                            r"\('mast'\) of zones_file 'z.geojson' \(distance") as e:
+        scenarios.load(p)
+    assert "\n" not in str(e.value)
+    inline = mission(tmp_path, None, zones=[{"x": -84.15, "y": 36.65, "r": 0.4},
+                                            {"x": -84.2505, "y": 36.6001, "r": 0.3}])
+    with pytest.raises(ScenarioError, match=r"path.start: lies inside no-fly zone zones\[1\] \("):
+        scenarios.load(inline)

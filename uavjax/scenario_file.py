@@ -411,6 +411,12 @@ class _GeoInput:
                 "[easting, northing]? If no zone applies to this mission, leave zones_file out"))
         return list(self.zoneset.circles)
 
+    def circle_labels(self) -> list[str]:
+        """What an error calls each of the zones file's circles."""
+        if self.zoneset is None:
+            return []
+        return [f"{label} of zones_file {self.zones_file!r}" for label in self.zoneset.circle_labels]
+
     def check_points(self, start, end) -> None:
         """Start and end must lie outside every polygon zone (circles are checked with the
         file's own zones)."""
@@ -580,7 +586,8 @@ def _zone_names(names: list[str], geo: _GeoInput) -> dict:
             "polygon_names": polygons if any(polygons) else ()}
 
 
-def _check_endpoints(f: _File, s: dict, zones: list, ter: Any, crs: str | None = None) -> None:
+def _check_endpoints(f: _File, s: dict, zones: list, ter: Any, crs: str | None = None,
+                     file_zones: list[str] = ()) -> None:
     """Start and end: inside the box, outside every zone, far enough apart; the start above
     the ground (the launch point is exempt from h_min), the end at least h_min above it.
     Under a ``crs`` the numbers are the local frame's, which the file never shows: said so."""
@@ -601,7 +608,10 @@ def _check_endpoints(f: _File, s: dict, zones: list, ter: Any, crs: str | None =
         for i, ((zx, zy), zr) in enumerate(zip(cxy.astype(np.float64), cr.astype(np.float64), strict=True)):
             dist = math.hypot(p32[0] - zx, p32[1] - zy)
             if dist < zr:
-                raise f.fail(f"path.{key}", f"lies inside no-fly zone zones[{i}] (distance {dist:g} from its centre < "
+                # the file's own zones come first; the zones file's circles follow them
+                n_own = len(zones) - len(file_zones)
+                name = f"zones[{i}]" if i < n_own else file_zones[i - n_own]
+                raise f.fail(f"path.{key}", f"lies inside no-fly zone {name} (distance {dist:g} from its centre < "
                                             f"radius {zr:g}{_as_modelled(zones[i][2], zr)})")
     why = separation_problem(s["start"], s["end"], lower, upper)
     if why:
@@ -664,7 +674,7 @@ def load(path: Any) -> Scenario:
     if s["origin"] is not None and _grid_format(doc) == "matplotlib":
         s.setdefault("placement_warning", placement_warning(MATPLOTLIB_PLACEMENT))
     zones = zones + geo.zone_circles(s["lower"], s["upper"])
-    _check_endpoints(f, s, zones, ter, geo.crs)
+    _check_endpoints(f, s, zones, ter, geo.crs, geo.circle_labels())
     geo.check_points(s["start"], s["end"])
     # The safe model bounds every leg by l_max: N_w - 1 legs must be able to span the trip.
     span = math.dist(s["start"], s["end"])
