@@ -307,7 +307,8 @@ def test_untagged_void_refused(tmp_path):
     one_line(tmp_path, base_doc(), r"terrain.file: GeoTIFF .*dem.tif' has 40 cells of height -32768 .* no nodata tag")
     # Tagged, the same cells are nodata: an error naming terrain.nodata, or filled.
     write_tif(tmp_path / "dem.tif", z, Affine(D, 0.0, -84.32, 0.0, -D, 36.6), "EPSG:4326", nodata=-32768.0)
-    one_line(tmp_path, base_doc(), r"terrain.nodata: GeoTIFF .* nodata cells under the mission box")
+    one_line(tmp_path, base_doc(), r"terrain.nodata: GeoTIFF .* leaves [0-9]+ nodes of the terrain grid "
+             r"without data .*, the first inside the box near local")
     sc = load(tmp_path, nodata=500.0)
     assert float(np.asarray(sc.terrain.z).min()) > 0.2
 
@@ -392,3 +393,14 @@ def test_raster_in_0_to_360_longitudes_equals_the_same_in_minus_180_to_180(tmp_p
     east = load(tmp_path, tif_name="east.tif", toml="east.toml")
     np.testing.assert_allclose(np.asarray(east.terrain.z), np.asarray(west.terrain.z), atol=1e-6)
     np.testing.assert_array_equal(np.asarray(east.terrain.x), np.asarray(west.terrain.x))
+
+
+def test_nodata_only_in_the_margin_says_so(tmp_path):
+    # One tagged nodata pixel west of the box, under the grid's margin only: the error said
+    # "under the mission box"; it now says where the node lies.
+    z = rough((144, 180))
+    z[70, 21] = -9999.0  # about 0.2-0.4 km west of the box's west edge, within the grid's margin
+    write_tif(tmp_path / "dem.tif", z, Affine(D, 0.0, -84.32, 0.0, -D, 36.6), "EPSG:4326", nodata=-9999.0)
+    msg = one_line(tmp_path, base_doc(), r"terrain.nodata: .* the first outside the box, in the margin near local \(-")
+    x = float(msg.split("near local (")[1].split(",")[0])
+    assert -1.0 < x < 0.0  # west of the box (x >= 0), within its margin

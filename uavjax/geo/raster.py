@@ -110,7 +110,7 @@ def read_geotiff(
     z = (z_file * unit_m - frame.origin[2]) / frame.scale
     xs = x0 + res * np.arange(nx)
     ys = y0 + res * np.arange(ny)
-    _check_nodata(z, xs, ys, frame, path, fail)
+    _check_nodata(z, xs, ys, frame, path, fail, lower, upper)
     return grid(xs, ys, round_up_f32(z))  # the envelope must not lose its margin in the cast
 
 
@@ -141,15 +141,22 @@ def _vertical_unit(src: Any, path: Any, fail) -> str:
 
 
 def _check_nodata(z: np.ndarray, xs: np.ndarray, ys: np.ndarray, frame: LocalFrame, path: Any,
-                  fail) -> None:
-    """An error naming the first grid node without a height (and how many there are)."""
+                  fail, lower: Any, upper: Any) -> None:
+    """An error naming a grid node without a height (one inside the box if there is one),
+    whether it lies in the box or in the margin around it, and how many there are. The
+    margin's nodes carry the box's edge cells, so they need heights too."""
     bad = ~np.isfinite(z)
     if bad.any():
-        j, i = np.argwhere(bad)[0]
+        X, Y = np.meshgrid(xs, ys)
+        inside = (X >= lower[0]) & (X <= upper[0]) & (Y >= lower[1]) & (Y <= upper[1])
+        j, i = np.argwhere(bad & inside)[0] if (bad & inside).any() else np.argwhere(bad)[0]
         lat, lon, _ = frame.to_geodetic([xs[i], ys[j], 0.0])
-        raise fail("terrain.nodata", f"GeoTIFF {str(path)!r} has {int(bad.sum())} nodata cells under the "
-                   f"mission box, the first near local ({xs[i]:.6g}, {ys[j]:.6g}), lat {float(lat):.6f}, "
-                   f"lon {float(lon):.6f}; give terrain.nodata = <fill height> to fill them")
+        where = "inside the box" if inside[j, i] else "outside the box, in the margin"
+        raise fail("terrain.nodata", f"GeoTIFF {str(path)!r} leaves {int(bad.sum())} nodes of the "
+                   "terrain grid without data (under the mission box or the margin the grid keeps "
+                   f"around it: 2 % of the box and two cells), the first {where} near local "
+                   f"({xs[i]:.6g}, {ys[j]:.6g}), lat {float(lat):.6f}, lon {float(lon):.6f}; give "
+                   "terrain.nodata = <fill height> to fill them")
 
 
 #: Most nodes of the resampled grid (2000 x 2000): the model, its cell bounds and the
