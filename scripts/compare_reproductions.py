@@ -19,7 +19,9 @@ from scipy.stats import fisher_exact, mannwhitneyu
 
 
 def _runs(folder: str) -> dict[str, dict]:
-    return {p.stem: json.loads(p.read_text()) for p in sorted(Path(folder, "runs").glob("*.json"))}
+    # Not the temporary files a killed write leaves (".tmp-..."): pathlib's glob matches them.
+    return {p.stem: json.loads(p.read_text()) for p in sorted(Path(folder, "runs").glob("*.json"))
+            if not p.name.startswith(".")}
 
 
 def compare_one(old: dict, new: dict) -> dict:

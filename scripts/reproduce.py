@@ -32,15 +32,18 @@ from __future__ import annotations
 import argparse
 import csv
 import functools
+import glob
 import io
 import json
 import math
 import os
 import platform
 import shlex
+import shutil
 import sys
 import tempfile
 import time
+import zipfile
 from typing import Any
 
 import numpy as np
@@ -264,7 +267,16 @@ def _load_done(cfg: dict[str, str], out: str, runs: int, generations: int, pop_s
         return None
     same = (s.get("runs"), s.get("generations"), s.get("pop_size"), s.get("seed")) == (
         runs, generations, pop_size, seed)
-    return s if same else None
+    # The XLA flags too: level 0 (--fast-compile) and the default level give other numbers,
+    # which one table must not mix.
+    same = same and set(str(s.get("xla_flags", "")).split()) == set(os.environ.get("XLA_FLAGS", "").split())
+    if not same:
+        return None
+    try:  # a copy cut short (a partial rsync) is recomputed, not trusted
+        np.load(base + ".npz").close()  # opening reads the archive's directory, at its end
+    except (OSError, ValueError, zipfile.BadZipFile):
+        return None
+    return s
 
 
 def _line(i: int, n: int, s: dict[str, Any], note: str = "") -> str:
@@ -950,10 +962,14 @@ def _report_feasibility(w, main: dict, prov: dict[str, Any], disagreements: list
                                  f"the paper in none. {why}.")
         else:
             lit = rl["feasible_runs"] if rl else None
-            why = ("Under the literal g3 it is feasible in "
-                   f"{lit} runs, so the terrain-clearance constraint as the text states it is what "
-                   "blocks it; the paper's runs did not enforce it (see the hypothesis)"
-                   if lit else "It fails under the literal g3 too, so g3 is not what blocks it")
+            if lit is None:  # the literal reading did not run: nothing to say of it
+                why = "The literal g3 reading was not run"
+            elif lit:
+                why = (f"Under the literal g3 it is feasible in {lit} runs, so the "
+                       "terrain-clearance constraint as the text states it is what blocks it; "
+                       "the paper's runs did not enforce it (see the hypothesis)")
+            else:
+                why = "It fails under the literal g3 too, so g3 is not what blocks it"
             disagreements.append(f"{sc}: {NAMES[a]} never ends feasible in our runs, in the "
                                  f"paper at least once. {why}. {_violations_text(ri, prov['out'])}")
     w("\n")
@@ -1435,6 +1451,9 @@ def _parse(argv: list[str] | None) -> argparse.Namespace:
     p.add_argument("--jobs", type=int, default=2,
                    help="worker processes, one configuration each (default 2: one per core)")
     p.add_argument("--resume", action="store_true", help="skip configurations already in OUT/runs/")
+    p.add_argument("--force", action="store_true",
+                   help="write into an OUT that holds configurations of another budget or seed "
+                        "(they are replaced; its old figures are removed) or other files")
     p.add_argument("--keep-order", action="store_true",
                    help="run the configurations in the order given (--keys order, else table "
                         "order) instead of longest first: for a reduced run cut short by time")
@@ -1471,7 +1490,7 @@ def _parse(argv: list[str] | None) -> argparse.Namespace:
     a.readings = [s for s in a.readings.split(",") if s]
     bad = [s for s in a.readings if s not in READINGS]
     if bad or not a.readings:
-        p.error(f"--readings: valid: {', '.join(READINGS)}")
+        p.error(f"--readings: unknown reading {bad[0] if bad else ''!r}; valid: {', '.join(READINGS)}")
     known = {c["key"] for c in configurations(a.only, a.readings)}
     bad = [k for k in (a.keys or []) if k not in known]
     if bad:
@@ -1480,10 +1499,51 @@ def _parse(argv: list[str] | None) -> argparse.Namespace:
         # Run, it would rewrite OUT's tables and report with no rows.
         p.error("the selection (--only, --readings, --keys, --algorithms, --scenarios) matches "
                 "no configuration")
-    why = _out_problem(a.out)
+    why = _out_problem(a.out) or ("" if a.force else _out_taken(a))
     if why:
         p.error(f"--out: {why}")
     return a
+
+
+def _budget(s: dict) -> tuple:
+    return (s.get("runs"), s.get("generations"), s.get("pop_size"), s.get("seed"))
+
+
+def _other_budgets(a: argparse.Namespace) -> list[tuple]:
+    """The ``(runs, generations, pop_size, seed)`` of each configuration in ``OUT/runs/``
+    made with another budget or seed than ``a``'s."""
+    runs_dir = os.path.join(a.out, "runs")
+    other = []
+    for name in sorted(os.listdir(runs_dir)) if os.path.isdir(runs_dir) else []:
+        if name.endswith(".json") and not name.startswith("."):
+            try:
+                with open(os.path.join(runs_dir, name)) as fh:
+                    b = _budget(json.load(fh))
+            except (OSError, ValueError, AttributeError):
+                continue
+            if b != (a.runs, a.generations, a.pop_size, a.seed):
+                other.append(b)
+    return other
+
+
+def _out_taken(a: argparse.Namespace) -> str:
+    """Why writing into ``a.out`` needs ``--force`` (``""`` if it does not): it holds
+    configurations of another budget or seed (the default ``--out`` is the committed full
+    run), or it is a folder of other files."""
+    out = a.out
+    if not os.path.isdir(out) or not os.listdir(out):
+        return ""
+    runs_dir = os.path.join(out, "runs")
+    other = _other_budgets(a)
+    if other:
+        r, g, n, sd = other[0]
+        return (f"{out!r} holds {len(other)} configurations of another budget or seed (e.g. {r} "
+                f"runs x {g} generations, population {n}, seed {sd}); give another --out, or "
+                "--force to replace them")
+    if not os.path.isdir(runs_dir) and not os.path.exists(os.path.join(out, "provenance.json")):
+        return (f"{out!r} holds other files and no reproduction (no runs/, no provenance.json); "
+                "give a new or empty folder, or --force to write there")
+    return ""
 
 
 def selected(a: argparse.Namespace) -> list[dict]:
@@ -1537,6 +1597,22 @@ FAST_COMPILE_FLAGS = (FAST_COMPILE_FLAG, "--xla_cpu_use_fusion_emitters=false",
                       "--xla_cpu_parallel_codegen_split_count=1")
 
 
+def _earlier_sweep(args: argparse.Namespace) -> dict | None:
+    """The record of the invocation that ran the configurations a ``--resume`` only reused:
+    the earlier provenance's, if it is of this budget and seed (a run killed before it wrote
+    its own leaves another invocation's there), else ``None`` (unknown)."""
+    try:
+        with open(os.path.join(args.out, "provenance.json")) as fh:
+            prev = json.load(fh)
+        if _budget(prev) != (args.runs, args.generations, args.pop_size, args.seed):
+            return None
+        return prev.get("sweep") or {k: prev.get(k) for k in (
+            "command", "started", "wall_time_s", "git_commit", "git_uncommitted_changes",
+            "jobs", "xla_flags", "load_average_start", "load_average_end")}
+    except (OSError, ValueError, AttributeError):
+        return None
+
+
 def _memory_problem(cfgs: list[dict], args: argparse.Namespace) -> str:
     """The one-line reason the sizes do not fit in memory for some selected scenario (``""``
     if they fit), checked before anything is written or a worker starts."""
@@ -1581,7 +1657,18 @@ def main(argv: list[str] | None = None) -> int:
     want_fig9 = not args.no_figures and any(c["key"] == FIG9_KEY for c in cfgs)
     n_reused = sum(1 for c in cfgs if args.resume and _load_done(
         c, args.out, args.runs, args.generations, args.pop_size, args.seed) is not None)
-    summaries, fig9 = run_all(cfgs, args, want_fig9)
+    replaced = bool(_other_budgets(args))
+    if args.resume:  # what a killed write left: never read, but nothing else would remove it
+        for tmp in glob.glob(os.path.join(glob.escape(args.out), "runs", ".tmp-*")):
+            os.remove(tmp)
+    try:
+        summaries, fig9 = run_all(cfgs, args, want_fig9)
+    except KeyboardInterrupt:
+        n_done = sum(_load_done(c, args.out, args.runs, args.generations, args.pop_size,
+                                args.seed) is not None for c in cfgs)
+        print(f"interrupted: {n_done} of {len(cfgs)} configurations done; the same command "
+              "with --resume continues", file=sys.stderr)
+        return 130
     summaries = {c["key"]: summaries[c["key"]] for c in cfgs}
 
     from uavjax.provenance import (
@@ -1592,18 +1679,7 @@ def main(argv: list[str] | None = None) -> int:
         versions,
     )
 
-    # The record of the invocation that ran the configurations: this one, unless it only
-    # reused them (``--resume``), in which case the earlier provenance's record carries over.
-    sweep = None
-    if n_reused == len(cfgs):
-        try:
-            with open(os.path.join(args.out, "provenance.json")) as fh:
-                prev = json.load(fh)
-            sweep = prev.get("sweep") or {k: prev.get(k) for k in (
-                "command", "started", "wall_time_s", "git_commit", "git_uncommitted_changes",
-                "jobs", "xla_flags", "load_average_start", "load_average_end")}
-        except (OSError, ValueError):
-            sweep = None
+    sweep = _earlier_sweep(args) if n_reused == len(cfgs) else None
 
     prov = {
         "command": "python scripts/reproduce.py " + " ".join(shlex.quote(a) for a in (
@@ -1620,6 +1696,9 @@ def main(argv: list[str] | None = None) -> int:
     rows = build_rows(summaries, args.only, args.readings)
 
     files: list[str] = []
+    if args.force and replaced:
+        # The figures of the budget just replaced would stand beside the new tables.
+        shutil.rmtree(os.path.join(args.out, "figures"), ignore_errors=True)
     if not args.no_figures:
         k9 = FIG9_KEY
         if k9 in summaries and fig9 is None:

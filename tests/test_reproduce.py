@@ -528,3 +528,89 @@ def test_input_error_crosses_a_process_pool_as_itself():
 
     e = pickle.loads(pickle.dumps(InputError("seed", "must be >= 0")))
     assert isinstance(e, InputError) and (e.field, e.what, str(e)) == ("seed", "must be >= 0", "seed: must be >= 0")
+
+
+def test_another_budget_or_a_foreign_folder_needs_force(out, tmp_path, capsys):
+    # The default --out is the committed full run: a smoke command without --out replaced its
+    # configurations and rewrote its tables. Another budget, or a folder that is not a
+    # reproduction's, is now refused unless --force (parsed only: nothing runs).
+    d = out[0]
+    base = ["--out", d, "--generations", str(GENS), "--pop-size", str(POP), *SUBSET]
+    rep._parse(["--runs", str(RUNS), *base])  # the same budget: a resume or a rerun
+    for argv in (["--runs", str(RUNS + 1), *base], ["--runs", str(RUNS + 1), "--resume", *base]):
+        with pytest.raises(SystemExit) as e:
+            rep._parse(argv)
+        err = capsys.readouterr().err
+        assert e.value.code == 2 and err.count("\n") == 1
+        assert (f"--out: {d!r} holds 4 configurations of another budget or seed (e.g. {RUNS} runs "
+                f"x {GENS} generations, population {POP}, seed 0); give another --out, or --force") in err
+    assert rep._parse(["--runs", str(RUNS + 1), "--force", *base]).force
+    mine = tmp_path / "mine"
+    mine.mkdir()
+    (mine / "REPORT.md").write_text("my notes")
+    with pytest.raises(SystemExit):
+        rep._parse(["--out", str(mine), "--only", "table5"])
+    assert "holds other files and no reproduction" in capsys.readouterr().err
+    assert (mine / "REPORT.md").read_text() == "my notes"
+
+
+def test_resume_trusts_only_configurations_of_these_flags_with_a_readable_archive(out, tmp_path,
+                                                                                   monkeypatch):
+    d = out[0]
+    cfg = next(c for c in rep.configurations(["table5"], list(rep.READINGS)) if c["key"] == KEYS[0])
+    with open(os.path.join(d, "runs", KEYS[0] + ".json")) as fh:
+        flags = json.load(fh)["xla_flags"]
+    monkeypatch.setenv("XLA_FLAGS", flags)
+    assert rep._load_done(cfg, d, RUNS, GENS, POP, 0) is not None
+    # the smoke run compiled at level 0 (--fast-compile auto): not a default-level result
+    monkeypatch.setenv("XLA_FLAGS", "--xla_cpu_multi_thread_eigen=false")
+    assert rep._load_done(cfg, d, RUNS, GENS, POP, 0) is None
+    monkeypatch.setenv("XLA_FLAGS", flags)
+    cut = tmp_path / "cut"
+    shutil.copytree(os.path.join(d, "runs"), cut / "runs")
+    npz = cut / "runs" / (KEYS[0] + ".npz")
+    npz.write_bytes(npz.read_bytes()[:2000])  # a copy cut short
+    assert rep._load_done(cfg, str(cut), RUNS, GENS, POP, 0) is None
+
+
+def test_a_reused_run_is_credited_only_to_an_invocation_of_its_budget(tmp_path):
+    prov = {"runs": 2, "generations": 10, "pop_size": 16, "seed": 0, "command": "python x --runs 2",
+            "sweep": None}
+    (tmp_path / "provenance.json").write_text(json.dumps(prov))
+    args = rep._parse(["--out", str(tmp_path), "--runs", "2", "--generations", "10",
+                       "--pop-size", "16", "--only", "table5"])
+    assert rep._earlier_sweep(args)["command"] == "python x --runs 2"
+    args.runs = 3  # a killed --runs 3 run left the --runs 2 run's provenance
+    assert rep._earlier_sweep(args) is None
+
+
+def test_ctrl_c_is_one_line_and_a_resume_clears_a_killed_write(tmp_path, monkeypatch, capsys):
+    outdir = tmp_path / "o"
+    (outdir / "runs").mkdir(parents=True)
+    (outdir / "runs" / ".tmp-abc-x.npz").write_bytes(b"half")
+
+    def interrupted(*a, **k):
+        raise KeyboardInterrupt
+
+    monkeypatch.setattr(rep, "run_all", interrupted)
+    code = rep.main(["--out", str(outdir), "--only", "table5", "--keys", KEYS[0], "--runs", "2",
+                     "--generations", "3", "--pop-size", "16", "--quiet", "--resume"])
+    err = capsys.readouterr().err.replace("warning: jax already imported; XLA flags not applied\n", "")
+    assert code == 130 and err == ("interrupted: 0 of 1 configurations done; the same command with "
+                                   "--resume continues\n")
+    assert os.listdir(outdir / "runs") == []
+
+
+def test_report_claims_nothing_of_a_reading_that_did_not_run(monkeypatch):
+    # "It fails under the literal g3 too" was written when the literal reading never ran.
+    monkeypatch.setattr(rep, "_violations_text", lambda row, out: "")
+    (sc, a) = next(k for k, v in rep.paper.HV.items() if v is not None)
+    rows = {"intended": {(sc, a): {"feasible_runs": 0, "knees_certified": 0}}, "literal-g3": {}}
+    said: list[str] = []
+    rep._report_feasibility(lambda text: None, rows, {"runs": 2, "out": "x"}, said)
+    assert len(said) == 1 and "The literal g3 reading was not run" in said[0]
+    assert "too" not in said[0]
+    rows["literal-g3"] = {(sc, a): {"feasible_runs": 0, "knees_certified": 0}}
+    said.clear()
+    rep._report_feasibility(lambda text: None, rows, {"runs": 2, "out": "x"}, said)
+    assert "It fails under the literal g3 too" in said[0]
