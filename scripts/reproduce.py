@@ -2,16 +2,19 @@
 
 ``python scripts/reproduce.py [--runs 30] [--generations 500] [--pop-size 100] [--seed 0]
 [--out results/reproduction] [--only table4,...] [--readings intended,literal-g3] [--jobs N]
-[--resume]``
+[--resume] [--force]``
 
 Configurations (every one ``runs`` independent runs, vmapped, of ``uavjax.optimize``):
 
 * Tables 4-6: the paper's five algorithms on scenarios 1-3 under the paper's constraint model;
 * Table 7: the ablations ANSGA-III-PPS-DE and -KNEE on scenarios 2 and 3 (the ANSGA-III-PPS
   rows are the runs of Tables 5 and 6);
-* ``safe``: ANSGA-III-PPS and ANSGA-III-PM on scenarios 1-3 under the safe constraint model;
-* every table of the paper again under the ``literal-g3`` reading of Formula 9 (the hypothesis
-  of ``paper-notes.md``).
+* ``safe``: the five algorithms of Tables 4-6 on scenarios 1-3 under the safe (certified)
+  constraint model;
+* ``printed``: the preference-point family as printed beside ours; ``table7-readings``: the
+  other readings of the ablations;
+* all of it but the certified rows again under the ``literal-g3`` reading of Formula 9 (the
+  hypothesis of ``docs/paper-notes.md``).
 
 Every run's HV is PlatEMO's normalised HV (reference (3.5, 3.5)) of its final population's
 feasible first front, 0 when no member is feasible (the paper's N/A); best / mean / worst /
