@@ -150,7 +150,7 @@ def _one_cell_of_minus_9999(tmp_path, nodata=None) -> float:
 
 def test_geotiff_nodata_error_or_fill(tmp_path):
     res = _one_cell_of_minus_9999(tmp_path, nodata=-9999.0)
-    with pytest.raises(ScenarioError, match=r"terrain.nodata: .* 1 nodata cells|terrain.nodata: .*nodata cells") as e:
+    with pytest.raises(ScenarioError, match=r"terrain.nodata: .* leaves [0-9]+ nodes of the terrain grid without data .*, the first inside the box near local") as e:
         scenarios.load(write_doc(tmp_path, base_doc(terrain={"type": "geotiff", "file": "dem.tif", "resolution": res})))
     assert "\n" not in str(e.value)
     sc = scenarios.load(write_doc(tmp_path, base_doc(terrain={"type": "geotiff", "file": "dem.tif", "resolution": res, "nodata": 300.0})))
@@ -281,7 +281,8 @@ def test_zone_covering_the_start(tmp_path):
     _one_line(tmp_path, base_doc(zones_file="zones.geojson"),
               r"path.start: lies inside the polygon no-fly zone feature 0 \('base'\)")
     write_zones(tmp_path, [feature({"type": "Point", "coordinates": lonlat(1.2, 1.1)}, radius_m=500.0)])
-    _one_line(tmp_path, base_doc(zones_file="zones.geojson"), r"path.start: lies inside no-fly zone zones\[0\]")
+    _one_line(tmp_path, base_doc(zones_file="zones.geojson"),
+              r"path.start: lies inside no-fly zone feature 0 of zones_file 'zones.geojson' \(distance")
 
 
 def test_crs_proj_does_not_know(tmp_path):

@@ -8,6 +8,7 @@ The reference surface is computed here with numpy from the file's pixels and tra
 
 from __future__ import annotations
 
+import re
 from pathlib import Path
 
 import numpy as np
@@ -404,3 +405,46 @@ def test_nodata_only_in_the_margin_says_so(tmp_path):
     msg = one_line(tmp_path, base_doc(), r"terrain.nodata: .* the first outside the box, in the margin near local \(-")
     x = float(msg.split("near local (")[1].split(",")[0])
     assert -1.0 < x < 0.0  # west of the box (x >= 0), within its margin
+
+
+@pytest.mark.parametrize("fill, what", [(-9999.0, "-9999 is a no-data marker (the file tags its voids so)"),
+                                        (-32768.0, "-32768 is a no-data marker, deeper than any ground"),
+                                        (-20000.0, "-20000 is a no-data marker, deeper than any ground")])
+def test_a_no_data_marker_is_refused_as_the_fill_height(tmp_path, fill, what):
+    # The loader's own advice ("tag it ... and give terrain.nodata") invited nodata = -9999:
+    # the voids became pits, and the envelope beside them towers.
+    z = rough((144, 180))
+    z[60:64, 80:90] = -9999.0
+    write_tif(tmp_path / "dem.tif", z, Affine(D, 0.0, -84.32, 0.0, -D, 36.6), "EPSG:4326", nodata=-9999.0)
+    one_line(tmp_path, base_doc(terrain={"type": "geotiff", "file": "dem.tif", "nodata": fill}),
+             "terrain.nodata: " + re.escape(what) + ", not a height")
+    sc = load(tmp_path, nodata=900.0)  # a height: the voids filled as high ground
+    assert 0.2 < float(np.asarray(sc.terrain.z).min()) and float(np.asarray(sc.terrain.z).max()) < 1.2
+
+
+def test_complex_gcp_only_and_too_fine_rasters_are_one_line(tmp_path):
+    lon0, lat0 = -84.32, 36.6
+    with rasterio.open(tmp_path / "dem.tif", "w", driver="GTiff", height=144, width=180, count=1,
+                       dtype="complex64", crs="EPSG:4326", transform=Affine(D, 0.0, lon0, 0.0, -D, lat0)) as dst:
+        dst.write((rough((144, 180)) + 5000j).astype(np.complex64), 1)
+    one_line(tmp_path, base_doc(), r"terrain.file: GeoTIFF '.*dem.tif' band 1 is complex64; an elevation band must be real")
+    (tmp_path / "dem.tif").unlink()
+    from rasterio.control import GroundControlPoint as GCP
+
+    gcps = [GCP(0, 0, lon0, lat0), GCP(0, 180, lon0 + 180 * D, lat0), GCP(144, 0, lon0, lat0 - 144 * D)]
+    with rasterio.open(tmp_path / "dem.tif", "w", driver="GTiff", height=144, width=180, count=1,
+                       dtype="float32", gcps=gcps, crs="EPSG:4326") as dst:
+        dst.write(rough((144, 180)).astype(np.float32), 1)
+    one_line(tmp_path, base_doc(), r"terrain.file: GeoTIFF '.*dem.tif' is georeferenced by ground control points only")
+    (tmp_path / "dem.tif").unlink()
+    # 0.3 m pixels under the 9 km box: about 9e8 pixels, which no terrain.resolution can make
+    # readable; said at once, not after following a resolution advice into a second refusal.
+    fr = frame(ORIGIN, "km")
+    t = Affine(0.3, 0.0, -500.0, 0.0, -0.3, 9500.0)
+    with rasterio.open(tmp_path / "dem.tif", "w", driver="GTiff", height=16, width=16, count=1,
+                       dtype="float32", crs=fr.crs, transform=t) as dst:
+        dst.write(np.full((16, 16), 400.0, np.float32), 1)
+    for terrain in ({}, {"resolution": 0.05}):
+        one_line(tmp_path, base_doc(terrain={"type": "geotiff", "file": "dem.tif", **terrain}),
+                 r"terrain.file: GeoTIFF .* has about [0-9,]+ pixels of about 0.3 m under the mission "
+                 r"box and its margin, above the 64,000,000 it reads, whatever terrain.resolution is")

@@ -37,10 +37,10 @@ def _default_fail(field: str, what: str) -> GeoError:
     return GeoError(f"{field}: {what}")
 
 
-def _source_pixel_m(src: Any, frame: LocalFrame, cx: float, cy: float, fail) -> float:
-    """The file's pixel size in metres near the local point ``(cx, cy)`` (the shorter of its
-    two sides). Both pixel vectors of the affine transform are used, so that a raster turned
-    by 90 degrees (``a = e = 0``) or south-up has its true size."""
+def _source_pixel(src: Any, frame: LocalFrame, cx: float, cy: float, fail) -> tuple[float, float]:
+    """The file's pixel near the local point ``(cx, cy)``: the shorter of its two sides in
+    metres, and its area in square metres. Both pixel vectors of the affine transform are
+    used, so that a raster turned by 90 degrees (``a = e = 0``) or south-up has its true size."""
     warp = require("rasterio.warp", "GeoTIFF terrain")
     lat, lon, _ = frame.to_geodetic([cx, cy, 0.0])
     (sx,), (sy,) = warp.transform("EPSG:4326", src.crs, [float(lon)], [float(lat)])
@@ -48,12 +48,13 @@ def _source_pixel_m(src: Any, frame: LocalFrame, cx: float, cy: float, fail) -> 
     px = [sx, sx + a.a, sx + a.b]  # one step along a row (column + 1), one down a column
     py = [sy, sy + a.d, sy + a.e]
     lx, ly = frame.from_crs(src.crs, px, py)
-    size = float(min(math.hypot(lx[1] - lx[0], ly[1] - ly[0]),
-                     math.hypot(lx[2] - lx[0], ly[2] - ly[0]))) * frame.scale
+    u = ((lx[1] - lx[0]) * frame.scale, (ly[1] - ly[0]) * frame.scale)
+    v = ((lx[2] - lx[0]) * frame.scale, (ly[2] - ly[0]) * frame.scale)
+    size = float(min(math.hypot(*u), math.hypot(*v)))
     if not (math.isfinite(size) and size > 0):
         raise fail("terrain.file", f"GeoTIFF has a degenerate pixel (transform {tuple(a)[:6]}); "
                    "give terrain.resolution or fix its georeference")
-    return size
+    return size, abs(float(u[0] * v[1] - u[1] * v[0]))
 
 
 def read_geotiff(
@@ -93,6 +94,7 @@ def read_geotiff(
         except rasterio.errors.RasterioIOError as e:
             raise fail("terrain.file", f"cannot read {str(path)!r} as a GeoTIFF ({e})") from None
     with src:
+        _check_fill(nodata, src, fail)
         if src.driver != "GTiff":
             raise fail("terrain.file", f"{str(path)!r} is a {src.driver} raster, not a GeoTIFF; "
                        "convert it (e.g. gdal_translate -of GTiff IN OUT.tif)")
@@ -114,6 +116,21 @@ def read_geotiff(
     return grid(xs, ys, round_up_f32(z))  # the envelope must not lose its margin in the cast
 
 
+def _check_fill(nodata: str | float, src: Any, fail) -> None:
+    """Refuse a ``terrain.nodata`` fill that is a void marker or deeper than any ground: taken
+    for the file's nodata value, it would turn unknown ground (SRTM's voids lie mostly on
+    steep peaks) into a pit, and the envelope around it into towers."""
+    if nodata == "error":
+        return
+    v = float(nodata)
+    unit = (src.units[0] or "").strip().lower() if src.units else ""
+    deep = v * VERTICAL_UNITS.get(unit, 1.0) < VOID_BELOW_M
+    if v in VOID_MARKERS or deep or (src.nodata is not None and v == src.nodata and v < 0):
+        raise fail("terrain.nodata", f"{v:g} is a no-data marker{' (the file tags its voids so)' if v == src.nodata else ''}"
+                   f"{', deeper than any ground' if deep else ''}, not a height: terrain.nodata is "
+                   "the height the file's voids are filled with (e.g. the highest ground near them)")
+
+
 def _band_scaling(src: Any, path: Any, fail) -> tuple[float, float]:
     """Band 1's ``scale_factor`` and ``add_offset``: a height is ``raw * scale + offset``."""
     scale = float(src.scales[0]) if src.scales else 1.0
@@ -127,6 +144,12 @@ def _band_scaling(src: Any, path: Any, fail) -> tuple[float, float]:
 def _vertical_unit(src: Any, path: Any, fail) -> str:
     """Band 1's vertical unit, a key of :data:`VERTICAL_UNITS`; an error for a file without a
     CRS or with a unit not listed."""
+    if np.issubdtype(np.dtype(src.dtypes[0]), np.complexfloating):
+        raise fail("terrain.file", f"GeoTIFF {str(path)!r} band 1 is {src.dtypes[0]}; an elevation "
+                   "band must be real")
+    if src.transform.is_identity and src.gcps[0]:
+        raise fail("terrain.file", f"GeoTIFF {str(path)!r} is georeferenced by ground control points "
+                   "only; warp it to a geotransform first (e.g. gdalwarp IN.tif OUT.tif)")
     if src.crs is None:
         if src.transform.is_identity:  # no georeference at all: a stub, or a file cut short
             raise fail("terrain.file", f"GeoTIFF {str(path)!r} has neither a coordinate reference "
@@ -175,6 +198,15 @@ VOID_BELOW_M = -12_000.0
 VOID_MARKERS = (-9999.0, -99999.0, -32767.0, -32768.0)
 
 
+def _too_fine(src: Any, frame: LocalFrame, pixels: float, px: float | None) -> str:
+    """What to say of a file with ``pixels`` (about ``px`` frame units each) under the box."""
+    size = "" if px is None else f" of about {px * frame.scale:.3g} m"
+    return (f"GeoTIFF {str(src.name)!r} has about {pixels:,.0f} pixels{size} under the mission box "
+            f"and its margin, above the {MAX_WINDOW_PIXELS:,} it reads, whatever terrain.resolution "
+            "is; resample it coarser first, keeping the highest ground (e.g. gdalwarp -tr 5 5 -r "
+            "max IN.tif OUT.tif for 5 m pixels in a projected CRS)")
+
+
 def _target_grid(src: Any, frame: LocalFrame, lower: Any, upper: Any, resolution, margin,
                  fail=_default_fail):
     """The local grid covering the box plus its margin: ``(x0, y0, nx, ny, spacing)``, nodes
@@ -183,11 +215,18 @@ def _target_grid(src: Any, frame: LocalFrame, lower: Any, upper: Any, resolution
     lo = np.asarray(lower, np.float64)[:2]
     hi = np.asarray(upper, np.float64)[:2]
     cx, cy = (lo + hi) / 2
-    res = resolution if resolution else _source_pixel_m(src, frame, cx, cy, fail) / frame.scale
+    side_m, area_m2 = _source_pixel(src, frame, cx, cy, fail)
+    px = side_m / frame.scale
+    res = resolution if resolution else px
     pad = 0.02 * float(np.max(hi - lo)) + 2 * res if margin is None else margin
     # Counted in floats first: a tiny spacing would overflow an integer or memory.
     fx = (hi[0] - lo[0] + 2 * pad) / res + 3
     fy = (hi[1] - lo[1] + 2 * pad) / res + 3
+    # The file's pixels under the box (at least this many are read, whatever the spacing): a
+    # file too fine for any terrain.resolution is said first, not after following that advice.
+    pixels = (hi[0] - lo[0] + 2 * pad) * (hi[1] - lo[1] + 2 * pad) * frame.scale**2 / area_m2
+    if not (pixels <= MAX_WINDOW_PIXELS):
+        raise fail("terrain.file", _too_fine(src, frame, pixels, px))
     if not (fx * fy <= MAX_GRID_NODES):
         need = res * math.sqrt(fx * fy / MAX_GRID_NODES)
         raise fail("terrain.resolution", f"a spacing of {res:.6g} {frame.units} would make a grid of "
@@ -256,8 +295,7 @@ def _read_window(src: Any, frame: LocalFrame, target: tuple, unit_m: float, path
     c1 = min(src.width, math.ceil(col.max()) + 2)
     r1 = min(src.height, math.ceil(row.max()) + 2)
     if (c1 - c0) * (r1 - r0) > MAX_WINDOW_PIXELS:
-        raise fail("terrain.file", f"GeoTIFF {str(path)!r} has {(c1 - c0) * (r1 - r0):,} pixels under the "
-                   f"mission box, above the limit of {MAX_WINDOW_PIXELS:,}; resample it coarser first")
+        raise fail("terrain.file", _too_fine(src, frame, (c1 - c0) * (r1 - r0), None))
     win = Window(c0, r0, c1 - c0, r1 - r0)
     scale, offset = _band_scaling(src, path, fail)
     raw = src.read(1, window=win, masked=True).astype(np.float64).filled(np.nan)
