@@ -315,7 +315,7 @@ def _read_window(src: Any, frame: LocalFrame, target: tuple, unit_m: float, path
         raise fail("terrain.file", f"GeoTIFF {str(path)!r} has {int(deep.sum())} cells of {what} "
                    f"under the mission box, below {VOID_BELOW_M:g} m (deeper than any ocean), the "
                    f"band type's least value or a usual no-data value (a void marker) and {tag}; tag it "
-                   f"(gdal_edit.py -a_nodata {v:g} FILE) and give terrain.nodata")
+                   f"(gdal_edit.py -a_nodata {v:g} FILE) and give terrain.nodata = <fill height>, a height such as the highest ground near the voids")
     t = src.transform  # the window's transform: the file's, shifted to pixel (c0, r0)
     wt = type(t)(t.a, t.b, t.c + t.a * c0 + t.b * r0, t.d, t.e, t.f + t.d * c0 + t.e * r0)
     return band, wt
