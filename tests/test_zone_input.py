@@ -463,3 +463,16 @@ def test_a_start_inside_a_zones_file_circle_names_the_feature(tmp_path):
                                             {"x": -84.2505, "y": 36.6001, "r": 0.3}])
     with pytest.raises(ScenarioError, match=r"path.start: lies inside no-fly zone zones\[1\] \("):
         scenarios.load(inline)
+
+
+def test_certify_names_the_files_zone_a_path_enters(tmp_path):
+    # The refusal said "no-fly polygon 0 (4 vertices)", not the zone's name in the file.
+    from uavjax.certify import certify
+
+    ring = [[-84.31, 36.525], [-84.29, 36.525], [-84.29, 36.545], [-84.31, 36.545], [-84.31, 36.525]]
+    sc = scenarios.load(mission(tmp_path, polygon_fc(ring, name="R-4009 quarry")))
+    path = np.linspace(np.asarray(sc.start, float), np.asarray(sc.end, float), 12)
+    path[1:-1, 2] = 2.5  # high above the ground: only the zone can fail it
+    reasons = certify(path, sc).reasons()
+    assert any(r.startswith("no-fly polygon 0 ('R-4009 quarry') (") and "enters it" in r
+               for r in reasons), reasons

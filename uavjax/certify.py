@@ -140,7 +140,8 @@ class Certificate(NamedTuple):
             k = int(v["nofly_zone"]) - len(lim["zones"])
             s = int(v["nofly_segment"])
             out.append(
-                f"no-fly polygon {k} ({len(lim['polygons'][k])} vertices): segment {s} "
+                f"no-fly polygon {k}{_named(lim.get('polygon_names', ()), k)} "
+                f"({len(lim['polygons'][k])} vertices): segment {s} "
                 f"(waypoints {s}->{s + 1}) enters it, {-float(v['nofly_margin']):.4g} {u} deep"
             )
         elif not v["nofly_ok"]:
@@ -148,7 +149,8 @@ class Certificate(NamedTuple):
             zx, zy, zr = lim["zones"][z]
             s = int(v["nofly_segment"])
             out.append(
-                f"no-fly zone {z} (centre ({zx:g}, {zy:g}), radius {zr:g} {u}): segment {s} "
+                f"no-fly zone {z}{_named(lim.get('zone_names', ()), z)} (centre ({zx:g}, {zy:g}), "
+                f"radius {zr:g} {u}): segment {s} "
                 f"(waypoints {s}->{s + 1}) passes {-float(v['nofly_margin']):.4g} {u} inside it"
             )
         if not v["clearance_ok"]:
@@ -193,6 +195,11 @@ class Certificate(NamedTuple):
 
 
 # --------------------------------------------------------------------------------- helpers
+
+
+def _named(names: tuple, i: int) -> str:
+    """`` ('name')`` when the scenario's files name zone ``i``, else ``""``."""
+    return f" ({names[i]!r})" if i < len(names) and names[i] else ""
 
 
 def _group_min(group: np.ndarray, values: np.ndarray, n: int) -> tuple[np.ndarray, np.ndarray]:
@@ -464,6 +471,8 @@ def certify(paths: Any, scenario: Scenario, tolerance: float | None = None) -> C
         "zones": tuple((float(x), float(y), float(r))
                        for (x, y), r in zip(zones_xy, zones_r, strict=True)),
         "polygons": _polygon_limits(scenario),
+        "polygon_names": tuple(getattr(scenario, "polygon_names", ())),
+        "zone_names": tuple(getattr(scenario, "zone_names", ())),
         "tolerance": tol_max, "units": scenario.units,
     }
     return _certificate(batch, nofly, ter, _clearance_at(p64, ter), geo, tol, limits, method)
