@@ -450,3 +450,16 @@ def test_fronts_mark_no_knee_for_a_run_with_no_feasible_member(tmp_path, monkeyp
             "feasible": np.array([True, False]), "front_mask": np.ones((2, 4), bool)}
     cli._plots(str(tmp_path), scenarios.get("scenario1"), result, info, None)
     np.testing.assert_array_equal(seen["knee_index"], [2, -1])
+
+
+def test_machine_record_names_the_cpu_and_memory():
+    # Timings are committed beside the machine that made them: "x86_64" alone did not say it.
+    from uavjax.provenance import machine
+
+    m = machine()
+    with open("/proc/meminfo") as fh:
+        total_kib = next(int(line.split()[1]) for line in fh if line.startswith("MemTotal:"))
+    assert abs(m["memory_gib"] - total_kib / 2**20) < 0.2
+    with open("/proc/cpuinfo") as fh:
+        models = {line.split(":", 1)[1].strip() for line in fh if line.startswith("model name")}
+    assert m["processor"] in models and m["cpu_count"] >= 1

@@ -91,15 +91,37 @@ def versions() -> dict[str, str]:
 
 
 def machine() -> dict[str, Any]:
-    """The platform, processor, CPU count and JAX devices."""
+    """The platform, processor (its model name where the system tells it), CPU count, memory
+    and JAX devices: timings mean something only beside the machine that made them."""
     import jax
 
     return {
         "platform": platform.platform(),
-        "processor": platform.processor() or platform.machine(),
+        "processor": _cpu_model() or platform.processor() or platform.machine(),
         "cpu_count": os.cpu_count(),
+        "memory_gib": _memory_gib(),
         "devices": [str(d) for d in jax.devices()],
     }
+
+
+def _cpu_model() -> str | None:
+    """The CPU's model name from ``/proc/cpuinfo`` (Linux), else ``None``."""
+    try:
+        with open("/proc/cpuinfo") as fh:
+            for line in fh:
+                if line.lower().startswith("model name"):
+                    return line.split(":", 1)[1].strip() or None
+    except OSError:
+        pass
+    return None
+
+
+def _memory_gib() -> float | None:
+    """Physical memory in GiB (POSIX), else ``None``."""
+    try:
+        return round(os.sysconf("SC_PAGE_SIZE") * os.sysconf("SC_PHYS_PAGES") / 2**30, 1)
+    except (AttributeError, OSError, ValueError):
+        return None
 
 
 def git_commit() -> str | None:
