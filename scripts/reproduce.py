@@ -268,8 +268,7 @@ def _load_done(cfg: dict[str, str], out: str, runs: int, generations: int, pop_s
             s = json.load(fh)
     except (OSError, ValueError):
         return None
-    same = (s.get("runs"), s.get("generations"), s.get("pop_size"), s.get("seed")) == (
-        runs, generations, pop_size, seed)
+    same = _budget(s) == (runs, generations, pop_size, seed)
     # The XLA flags too: level 0 (--fast-compile) and the default level give other numbers,
     # which one table must not mix.
     same = same and set(str(s.get("xla_flags", "")).split()) == set(os.environ.get("XLA_FLAGS", "").split())
@@ -1509,7 +1508,13 @@ def _parse(argv: list[str] | None) -> argparse.Namespace:
 
 
 def _budget(s: dict) -> tuple:
+    """``(runs, generations, pop_size, seed)`` of a configuration's or a provenance's record."""
     return (s.get("runs"), s.get("generations"), s.get("pop_size"), s.get("seed"))
+
+
+def _asked(a: argparse.Namespace) -> tuple:
+    """The budget and seed the flags ask for, as :func:`_budget` gives a record's."""
+    return (a.runs, a.generations, a.pop_size, a.seed)
 
 
 def _other_budgets(a: argparse.Namespace) -> list[tuple]:
@@ -1524,7 +1529,7 @@ def _other_budgets(a: argparse.Namespace) -> list[tuple]:
                     b = _budget(json.load(fh))
             except (OSError, ValueError, AttributeError):
                 continue
-            if b != (a.runs, a.generations, a.pop_size, a.seed):
+            if b != _asked(a):
                 other.append(b)
     return other
 
@@ -1607,7 +1612,7 @@ def _earlier_sweep(args: argparse.Namespace) -> dict | None:
     try:
         with open(os.path.join(args.out, "provenance.json")) as fh:
             prev = json.load(fh)
-        if _budget(prev) != (args.runs, args.generations, args.pop_size, args.seed):
+        if _budget(prev) != _asked(args):
             return None
         return prev.get("sweep") or {k: prev.get(k) for k in (
             "command", "started", "wall_time_s", "git_commit", "git_uncommitted_changes",
