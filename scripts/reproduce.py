@@ -1469,6 +1469,11 @@ def _parse(argv: list[str] | None) -> argparse.Namespace:
     for name, low in (("runs", 1), ("generations", 1), ("pop_size", 4), ("jobs", 1)):
         if getattr(a, name) < low:
             p.error(f"--{name.replace('_', '-')} must be >= {low}")
+    most = max(2, os.cpu_count() or 1)  # the default, 2, stands on a one-core machine too
+    if a.jobs > most:
+        # Each worker is a process that imports JAX and compiles: more than the cores only
+        # adds memory (a full matrix would start 63).
+        p.error(f"--jobs must be at most {most} (the CPU count, or 2), got {a.jobs}")
     if not 0 <= a.seed < 2**32:
         p.error(f"--seed must lie in 0..{2**32 - 1} (the key takes a 32-bit seed), got {a.seed}")
     for opt in ("only", "keys", "algorithms", "scenarios", "readings"):

@@ -474,6 +474,8 @@ def test_figures_drawn_by_workers_equal_those_drawn_in_process(out, tmp_path):
 
 @pytest.mark.parametrize("argv, needle", [
     (["--seed", "-1"], "--seed must lie in 0..4294967295"),
+    (["--jobs", str(max(2, os.cpu_count() or 1) + 1)],
+     f"--jobs must be at most {max(2, os.cpu_count() or 1)} (the CPU count, or 2)"),
     (["--only", ""], "--only: empty list"),  # an unset shell variable: the full reproduction
     (["--keys", ""], "--keys: empty list"),
     (["--scenarios", ""], "--scenarios: empty list"),
