@@ -462,4 +462,8 @@ def test_machine_record_names_the_cpu_and_memory():
     assert abs(m["memory_gib"] - total_kib / 2**20) < 0.2
     with open("/proc/cpuinfo") as fh:
         models = {line.split(":", 1)[1].strip() for line in fh if line.startswith("model name")}
-    assert m["processor"] in models and m["cpu_count"] >= 1
+    import platform
+
+    # (an ARM kernel gives no "model name": the platform's word stands in)
+    assert m["processor"] in (models or {platform.processor() or platform.machine()})
+    assert m["cpu_count"] >= 1
