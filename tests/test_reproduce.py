@@ -512,7 +512,9 @@ def test_a_bad_out_or_an_empty_selection_is_refused_and_leaves_the_disk_alone(tm
     assert os.listdir(done) == ["tables.csv"] and (done / "tables.csv").read_text() == "rows"
 
 
-def test_sizes_beyond_the_memory_are_one_line_before_anything_is_written(tmp_path, capsys):
+def test_sizes_beyond_the_memory_are_one_line_before_anything_is_written(tmp_path, capsys,
+                                                                         monkeypatch):
+    monkeypatch.setenv("XLA_FLAGS", os.environ.get("XLA_FLAGS", ""))  # main sets its own: undone after
     out = tmp_path / "huge"
     code = rep.main(["--out", str(out), "--only", "table5", "--keys",
                      "intended__scenario2__ansga3-pps__paper", "--runs", "100000000",
@@ -587,6 +589,7 @@ def test_a_reused_run_is_credited_only_to_an_invocation_of_its_budget(tmp_path):
 
 
 def test_ctrl_c_is_one_line_and_a_resume_clears_a_killed_write(tmp_path, monkeypatch, capsys):
+    monkeypatch.setenv("XLA_FLAGS", os.environ.get("XLA_FLAGS", ""))  # main sets its own: undone after
     outdir = tmp_path / "o"
     (outdir / "runs").mkdir(parents=True)
     (outdir / "runs" / ".tmp-abc-x.npz").write_bytes(b"half")
