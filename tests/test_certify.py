@@ -379,6 +379,10 @@ def test_zone_distances_use_a_horizontal_tolerance():
     both = problem.certify(np.stack([p, low]), sc_low)  # p: tolerance 25 m, low: 1e-5 m
     assert not bool(both.length_ok[1])
     assert any(r.startswith("length: segment 0 is 0.9999 m, shorter than L_min = 1 m") for r in both.reasons(1))
-    for bad in ("1e-3", np.True_, np.array([1e-3, 1e-3]), -1.0):
-        with pytest.raises(ValueError, match="tolerance must be a number >= 0"):
+    for bad in ("1e-3", np.True_, np.array([1e-3, 1e-3]), -1.0, float("inf"), float("nan")):
+        with pytest.raises(ValueError, match="tolerance must be a finite number >= 0"):
             problem.certify(p, sc, tolerance=bad)
+    # A tolerance as long as the segments leaves every heading undefined: the reason says so.
+    huge = problem.certify(p, sc, tolerance=1e9)
+    assert not bool(huge.certified)
+    assert any("no horizontal extent beyond the tolerance (1e+09 m" in r for r in huge.reasons())

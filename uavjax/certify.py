@@ -163,8 +163,9 @@ class Certificate(NamedTuple):
         if not v["turn_defined"]:
             out.append(
                 f"turn: undefined at waypoint {int(v['turn_at'])}: a segment meeting it has no "
-                f"horizontal extent (a repeated waypoint or a vertical leg), so its heading is "
-                f"unknown; counted as 180 deg > theta_max = {lim['theta_max_deg']:g} deg"
+                f"horizontal extent beyond the tolerance ({lim['tolerance']:.3g} {u}: a repeated "
+                f"waypoint, a vertical leg, or a tolerance as long as the segment), so its heading "
+                f"is unknown; counted as 180 deg > theta_max = {lim['theta_max_deg']:g} deg"
             )
         elif not v["turn_ok"]:
             out.append(
@@ -440,15 +441,18 @@ def certify(paths: Any, scenario: Scenario, tolerance: float | None = None) -> C
       paths: ``(..., N_w, 3)``, ``N_w >= 3``, finite; an empty batch gives empty fields.
       scenario: the :class:`~uavjax.scenarios.Scenario` (``L_max`` is checked under the
         ``safe`` constraint model only, as the model does).
-      tolerance: absolute tolerance of the length and clearance checks; default
-        ``TOLERANCE * max(1, |z|_max + h_min)``.
+      tolerance: absolute tolerance of the length and clearance checks, finite and >= 0;
+        default ``TOLERANCE * max(1, |z|_max + h_min)``. It is also the least horizontal
+        extent a segment needs to have a heading: a tolerance as long as a segment leaves the
+        turns at its ends undefined, and the path uncertified.
 
     Not jittable (the work adapts to the paths); call it on results.
     """
     p64, batch = _as_paths(paths)
     if tolerance is not None and (isinstance(tolerance, (bool, np.bool_, str)) or np.ndim(tolerance) != 0
-                                  or not float(tolerance) >= 0):
-        raise ValueError(f"certify: tolerance must be a number >= 0, got {tolerance!r}")
+                                  or not 0 <= float(tolerance) < math.inf):
+        # inf would pass every length, clearance and zone check
+        raise ValueError(f"certify: tolerance must be a finite number >= 0, got {tolerance!r}")
     # each path's own (B,); the largest is the one reported
     tol = (TOLERANCE * _scale(scenario, p64) if tolerance is None
            else np.full(p64.shape[0], float(tolerance)))
