@@ -754,6 +754,16 @@ def test_api_refuses_nan_paths_and_scenarios():
         api.evaluate(p, s)
     with pytest.raises(api.InputError, match=r"must have shape"):
         api.evaluate(p[:5], s)
+    # beyond the kernel's clip at 1e9 f1 came out 1000x short; complex parts were dropped
+    far = np.linspace(np.asarray(s.start), np.asarray(s.end), s.n_waypoints)
+    far[3, 1] = 1e12
+    with pytest.raises(api.InputError, match=r"paths: coordinate \(3, 1\) is [0-9.]+: NaN, "
+                                             r"infinite and beyond \+-1e\+09 coordinates are refused"):
+        api.evaluate(far, s)
+    with pytest.raises(api.InputError, match=r"paths: must be real numbers, got an array of complex128"):
+        api.evaluate(far.astype(complex), s)
+    assert np.isfinite(api.evaluate(np.linspace(np.asarray(s.start), np.asarray(s.end),
+                                                s.n_waypoints), s).objectives).all()
     bad = s.replace(start=s.start.at[0].set(np.nan))
     with pytest.raises(ScenarioError, match="start: must be finite"):
         api.optimize(bad, runs=1, generations=1, pop_size=4)

@@ -257,8 +257,14 @@ def evaluate(paths: Any, scenario: Any):
 
 
 def check_paths(paths: Any, scenario: Any, field: str = "paths") -> np.ndarray:
-    """``paths`` as a float32 array ``(..., N_w, 3)``; :class:`InputError` on a wrong shape
-    or a NaN / infinite / beyond-float32 coordinate (the index of the first is given)."""
+    """``paths`` as a float32 array ``(..., N_w, 3)``; :class:`InputError` on a wrong shape,
+    a complex or boolean array, or a NaN / infinite coordinate or one beyond the model's
+    1e9 (the kernel clips there; the index of the first is given)."""
+    from uavjax.problem import _BIG
+
+    kind = getattr(paths, "dtype", None)  # (a list of complex numbers fails the cast below)
+    if kind is not None and np.dtype(kind).kind in "cb":
+        raise InputError(field, f"must be real numbers, got an array of {np.dtype(kind)}")
     try:
         a = np.asarray(paths, dtype=np.float64)
     except (TypeError, ValueError) as e:
@@ -266,10 +272,11 @@ def check_paths(paths: Any, scenario: Any, field: str = "paths") -> np.ndarray:
     nw = scenario.n_waypoints
     if a.ndim < 2 or a.shape[-2:] != (nw, 3):
         raise InputError(field, f"must have shape (..., {nw}, 3), got {a.shape}")
-    bad = ~np.isfinite(a) | (np.abs(a) > np.finfo(np.float32).max)
+    bad = ~np.isfinite(a) | (np.abs(a) > _BIG)
     if bad.any():
         idx = tuple(int(i) for i in np.argwhere(bad)[0])
-        raise InputError(field, f"coordinate {idx} is {float(a[idx])!r}: NaN and infinite coordinates are refused")
+        raise InputError(field, f"coordinate {idx} is {float(a[idx])!r}: NaN, infinite and "
+                                f"beyond +-{_BIG:g} coordinates are refused")
     return a.astype(np.float32)
 
 
