@@ -176,3 +176,23 @@ def test_cached_sweep_reports_to_its_current_caller():
     assert res_b.compile_time < 0.05  # the first call's executable
     own_b = run_algorithm(alg_b, 4, runs=2, seed=0)
     np.testing.assert_array_equal(res_b.objectives, own_b.objectives)
+
+
+def test_optimize_twice_on_one_generic_problem_compiles_once():
+    # A Problem without a cache_key compiled afresh on every optimize call (about 5 s each),
+    # the same object and settings included: the runner reuses a sweep only for the same
+    # algorithm object, and optimize built a new one each time.
+    import uavjax
+
+    p = _shifted_problem([0.25, 0.0])
+    first = uavjax.optimize(p, algorithm="nsga2", pop_size=N, generations=3, runs=2, seed=0)
+    again = uavjax.optimize(p, algorithm="nsga2", pop_size=N, generations=3, runs=2, seed=5)
+    assert first.compile_time > 0.05 and again.compile_time < 0.01  # traced at least, or not at all
+    same = uavjax.optimize(p, algorithm="nsga2", pop_size=N, generations=3, runs=2, seed=0)
+    np.testing.assert_array_equal(same.decisions, first.decisions)
+    assert not np.array_equal(again.decisions, first.decisions)
+    # other settings, or another problem object (its evaluate may differ): built and compiled
+    other = uavjax.optimize(p, algorithm="nsga2", pop_size=N, generations=3, runs=2, seed=0, eta_c=5.0)
+    twin = uavjax.optimize(_shifted_problem([0.25, 0.0]), algorithm="nsga2", pop_size=N,
+                           generations=3, runs=2, seed=0)
+    assert other.compile_time > 0.05 and twin.compile_time > 0.05

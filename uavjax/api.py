@@ -350,6 +350,10 @@ def optimize(
       **options: algorithm options (e.g. ``F``, ``local_rate``, ``tc_ratio``), each checked
         before compiling; docs/options.md lists them with their ranges.
 
+    A second call with the same settings reuses the compiled sweep in this process: for a
+    scenario whatever its map (the map is data); for a generic :class:`Problem`, on the same
+    object (its ``evaluate`` is code the program holds), whatever the seed or keys.
+
     Raises:
       InputError: a size, the seed or the scenario is out of range.
     """
@@ -362,10 +366,37 @@ def optimize(
     hv_ref = check_hv_ref(hv_ref, prob.n_obj)
     check_memory(runs, pop_size, generations, prob.n_var, prob.scenario if is_uav else None)
     prob = with_init(prob, init, pop_size)
-    alg = registry.build(algorithm, prob, pop_size, generations, **options)
+    alg = _built(algorithm, prob, pop_size, generations, options)
     return run_algorithm(alg, generations, runs, seed, keys=keys, hv_ref=hv_ref, progress=progress,
                          report_every=report_every, chunk=chunk, checkpoint_dir=checkpoint_dir, resume=resume,
                          settings=_settings(prob, pop_size, options, init), problem=prob)
+
+
+#: Algorithms built on problems without a ``cache_key``, by problem object and settings: the
+#: runner reuses a compiled sweep only for the same algorithm object on such a problem, so
+#: a second ``optimize`` call on the same ``Problem`` hands it the one it built before.
+_BUILT: dict = {}
+_BUILT_MAX = 8
+
+
+def _built(name: str, prob: Problem, pop_size: int, generations: int, options: dict):
+    """``registry.build(name, prob, pop_size, generations, **options)``, the same object as
+    last time for the same (unchanged) problem object and settings."""
+    if getattr(prob, "cache_key", None) is not None:  # the runner shares its sweeps by key
+        return registry.build(name, prob, pop_size, generations, **options)
+    try:
+        key = (id(prob), name, pop_size, generations, tuple(sorted(options.items())))
+        hash(key)
+    except TypeError:  # an unhashable option (an array): built afresh
+        return registry.build(name, prob, pop_size, generations, **options)
+    hit = _BUILT.get(key)
+    if hit is not None and hit[0] is prob:  # the entry holds prob, so its id is not reused
+        return hit[1]
+    alg = registry.build(name, prob, pop_size, generations, **options)
+    if len(_BUILT) >= _BUILT_MAX:
+        _BUILT.pop(next(iter(_BUILT)))
+    _BUILT[key] = (prob, alg)
+    return alg
 
 
 def _defaults(prob: Problem, algorithm: str | None, hv_ref: Any) -> tuple[bool, str, Any]:
