@@ -386,3 +386,20 @@ def test_zone_distances_use_a_horizontal_tolerance():
     huge = problem.certify(p, sc, tolerance=1e9)
     assert not bool(huge.certified)
     assert any("no horizontal extent beyond the tolerance (1e+09 m" in r for r in huge.reasons())
+
+
+def test_certify_refuses_what_it_would_misread():
+    # A complex or boolean array was cast (the imaginary part dropped, a 0/1 path checked); a
+    # scenario name failed on an attribute; a partial index into a batch of reasons failed
+    # on NumPy's truth value of an array.
+    sc = scenarios.get("scenario1", "safe")
+    one = np.linspace(np.asarray(sc.start, float), np.asarray(sc.end, float), sc.n_waypoints)
+    for bad, what in ((one.astype(complex), "complex128"), (one > 0, "bool")):
+        with pytest.raises(ValueError, match=f"certify: paths must be real numbers, got an array of {what}"):
+            problem.certify(bad, sc)
+    with pytest.raises(TypeError, match="certify: scenario must be a Scenario .* got str"):
+        problem.certify(one, "scenario1")
+    c = problem.certify(np.broadcast_to(one, (2, 3, *one.shape)), sc)
+    assert c.reasons((1, 2)) == problem.certify(one, sc).reasons()
+    with pytest.raises(ValueError, match=r"reasons: index must select one path of the batch shape \(2, 3\), got 0"):
+        c.reasons(0)

@@ -131,6 +131,9 @@ class Certificate(NamedTuple):
         ``[]`` when it is certified."""
         v = {k: np.asarray(getattr(self, k))[index] for k in self._fields
              if k not in ("limits", "method")}
+        if np.ndim(v["certified"]) != 0:
+            raise ValueError(f"reasons: index must select one path of the batch shape "
+                             f"{np.shape(self.certified)}, got {index!r}")
         lim, u = self.limits, self.limits["units"]
         out = []
         if not v["endpoints_ok"]:
@@ -448,6 +451,9 @@ def certify(paths: Any, scenario: Scenario, tolerance: float | None = None) -> C
 
     Not jittable (the work adapts to the paths); call it on results.
     """
+    if not isinstance(scenario, Scenario):
+        raise TypeError(f"certify: scenario must be a Scenario (uavjax.scenarios.get or load), got "
+                        f"{type(scenario).__name__}")
     p64, batch = _as_paths(paths)
     if tolerance is not None and (isinstance(tolerance, (bool, np.bool_, str)) or np.ndim(tolerance) != 0
                                   or not 0 <= float(tolerance) < math.inf):
@@ -485,6 +491,9 @@ def certify(paths: Any, scenario: Scenario, tolerance: float | None = None) -> C
 def _as_paths(paths: Any) -> tuple[np.ndarray, tuple]:
     """``paths`` as float64 ``(B, N_w, 3)`` and the batch shape it had; ``ValueError`` on a
     wrong shape or a non-finite coordinate."""
+    kind = getattr(paths, "dtype", None)
+    if kind is not None and np.dtype(kind).kind in "cb":  # a cast would drop or invent values
+        raise ValueError(f"certify: paths must be real numbers, got an array of {np.dtype(kind)}")
     p64 = np.asarray(paths, dtype=np.float64)
     if p64.ndim < 2 or p64.shape[-1] != 3 or p64.shape[-2] < 3:
         raise ValueError(f"paths must have shape (..., N_w, 3) with N_w >= 3, got {p64.shape}")
