@@ -145,6 +145,8 @@ def test_problem_evaluate_one_clear_line(fn, needle):
     (dict(hv_ref=[np.nan, 10.0]), "hv_ref: must be 2 finite numbers"),
     (dict(hv_ref="foo"), "hv_ref: must be 2 finite numbers"),
     (dict(keys=np.zeros((2, 2), np.float32)), "keys: must be uint32 of shape (2, 2)"),
+    # three rows for two runs: the message says which number to change
+    (dict(keys=np.zeros((3, 2), np.uint32)), "got uint32 (3, 2); runs is 2: give runs = its number of rows"),
     (dict(keys=jax.random.split(jax.random.key(0), 2)), "pass jax.random.key_data(keys)"),
     (dict(progress=5), "progress: must be callable"),
     (dict(checkpoint_dir=5), "checkpoint_dir: must be a path, got 5"),

@@ -369,8 +369,10 @@ def _sweep_keys(keys, seed: int, runs: int, padded: int, mesh):
             raise ValueError("keys: must be raw key data (runs, 2) uint32: pass jax.random.key_data(keys)")
         keys = jnp.asarray(keys)
         if keys.dtype != jnp.uint32 or keys.shape != (runs, 2):
+            rows = (f"; runs is {runs}: give runs = its number of rows"
+                    if keys.ndim == 2 and keys.shape[0] != runs else "")
             raise ValueError(f"keys: must be uint32 of shape ({runs}, 2) (e.g. a slice of "
-                             f"run_keys(seed, total)), got {keys.dtype} {keys.shape}")
+                             f"run_keys(seed, total)), got {keys.dtype} {keys.shape}{rows}")
     if padded > runs:  # the padding runs are dropped at the end
         keys = jnp.concatenate([keys, jnp.repeat(keys[-1:], padded - runs, axis=0)], axis=0)
     if mesh is not None:
