@@ -149,6 +149,7 @@ def test_problem_evaluate_one_clear_line(fn, needle):
     (dict(keys=np.zeros((3, 2), np.uint32)), "got uint32 (3, 2); runs is 2: give runs = its number of rows"),
     (dict(keys=jax.random.split(jax.random.key(0), 2)), "pass jax.random.key_data(keys)"),
     (dict(progress=5), "progress: must be callable"),
+    (dict(progress=lambda done: None), "progress: must take two arguments (done, total)"),
     (dict(checkpoint_dir=5), "checkpoint_dir: must be a path, got 5"),
     (dict(resume="yes"), "resume: must be True or False, got 'yes'"),
     (dict(chunk=2.5), "chunk: must be an integer, got 2.5"),

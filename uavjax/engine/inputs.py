@@ -9,6 +9,7 @@ belongs is refused (not truncated), and a seed that a 32-bit key would alias is 
 
 from __future__ import annotations
 
+import inspect
 import os
 from typing import Any
 
@@ -79,6 +80,14 @@ def check_callbacks(progress: Any, checkpoint_dir: Any, resume: Any) -> None:
     ``checkpoint_dir`` a path (or ``None``) and ``resume`` a bool."""
     if progress is not None and not callable(progress):
         raise InputError("progress", f"must be callable as progress(done, total), got {short(progress)}")
+    if progress is not None:
+        try:
+            inspect.signature(progress).bind(0, 0)
+        except TypeError:  # it would fail in the loop's first report, after the compile
+            raise InputError("progress", f"must take two arguments (done, total), got "
+                                         f"{short(progress)} with signature {inspect.signature(progress)}") from None
+        except ValueError:  # no signature to read (some builtins): left to the call
+            pass
     if checkpoint_dir is not None and not isinstance(checkpoint_dir, (str, os.PathLike)):
         raise InputError("checkpoint_dir", f"must be a path, got {short(checkpoint_dir)}")
     if not isinstance(resume, (bool, np.bool_)):
