@@ -6,6 +6,7 @@ from __future__ import annotations
 import json
 import math
 import os
+import re
 from pathlib import Path
 
 import jsonschema
@@ -296,3 +297,56 @@ def test_export_without_origin_warns(tmp_path, good):
     assert "uavjax_warning" not in json.loads(open(tmp_path / "o" / "path.plan").read())
     with pytest.raises(ValueError, match="unknown export format"):
         E.export(good, sc, tmp_path, formats=["kml"])
+
+
+# A scenario-3 member moved so that segment 15 passes 1.3 cm inside zone 2 (centre (225, 250),
+# radius 45 km); its float32 rounding, 250 km from the origin, lies outside the zone.
+_GRAZING = np.array([
+    [1.0, 1.0, 0.5], [13.833579063415527, 20.86634063720703, 0.8320643305778503],
+    [26.667158126831055, 40.73268127441406, 0.9177371263504028],
+    [39.500736236572266, 60.599021911621094, 0.9852379560470581],
+    [52.33431625366211, 80.46536254882812, 0.9852379560470581],
+    [65.16789245605469, 100.33170318603516, 0.6934280395507812],
+    [78.34832763671875, 119.94487762451172, 0.7022296190261841],
+    [99.2986068725586, 129.66065979003906, 0.7080019116401672],
+    [122.68951416015625, 133.15890502929688, 0.7080019116401672],
+    [146.08042907714844, 136.65713500976562, 0.6904592514038086],
+    [169.47132873535156, 140.15538024902344, 0.8335530757904053],
+    [190.7899932861328, 149.1583709716797, 0.8335530757904053],
+    [205.82102966308594, 167.4121551513672, 0.7767533659934998],
+    [222.20130920410156, 184.38543701171875, 0.6325324177742004],
+    [239.85191345214844, 200.1280059814453, 0.6000477075576782],
+    [256.8103498771342, 216.32606688057822, 0.6000000238418579],
+    [269.5584577872904, 236.02942076241416, 0.6000000238418579],
+    [280.1557312011719, 257.0617370605469, 0.6000000238418579],
+    [290.077880859375, 278.5308837890625, 0.6000000238418579], [300.0, 300.0, 1.0]])
+
+
+def test_export_certifies_the_array_it_writes(tmp_path):
+    # It certified a float32 copy and wrote the float64 path: this one was exported unforced.
+    sc = scenarios.get("scenario3", "safe")
+    assert not bool(problem.certify(_GRAZING, sc).certified)
+    assert bool(problem.certify(_GRAZING.astype(np.float32), sc).certified)  # the case bites
+    # the zone itself, by its own numbers: segment 15 passes inside the circle
+    c, r = np.array([225.0, 250.0]), 45.0
+    a, b = _GRAZING[15, :2], _GRAZING[16, :2]
+    t = np.clip(np.dot(c - a, b - a) / np.dot(b - a, b - a), 0, 1)
+    assert np.linalg.norm(a + t * (b - a) - c) < r
+    with pytest.raises(E.ExportRefused, match="no-fly zone 2"):
+        E.export(_GRAZING, sc, tmp_path / "out", origin=(33.2, -98.2, 300.0))
+    assert not (tmp_path / "out").exists()
+
+
+@pytest.mark.parametrize("kw, what", [
+    (dict(formats=None), "formats: must be names from"), (dict(formats=[]), "formats: no export format given"),
+    (dict(stem="../escape"), "stem: must be a plain file name"), (dict(stem=""), "stem: must be a plain file name"),
+    (dict(cruise_speed=float("nan")), "cruise_speed: must be a finite speed > 0"),
+    (dict(cruise_speed=-5), "cruise_speed: must be a finite speed > 0"),
+    (dict(properties={"n_waypoints": 3}), "properties: ['n_waypoints'] are the exporter's own"),
+])
+def test_export_arguments_that_would_write_wrong_files_are_refused(tmp_path, kw, what):
+    sc = scenarios.get("scenario1", "safe")
+    path = np.linspace(np.asarray(sc.start, float), np.asarray(sc.end, float), sc.n_waypoints)
+    with pytest.raises(ValueError, match=re.escape(what)):
+        E.export(path, sc, tmp_path / "out", force=True, **kw)
+    assert not (tmp_path / "out").exists() and os.listdir(tmp_path) == []

@@ -24,6 +24,7 @@ relative-to-home frame would make every altitude depend on where the vehicle is 
 from __future__ import annotations
 
 import json
+import math
 import os
 from collections.abc import Iterable, Sequence
 from typing import Any
@@ -518,6 +519,25 @@ def _describe(cert: Any) -> str:
     return msg
 
 
+#: The GeoJSON path's own properties: a user's ``properties`` may not overwrite them.
+RESERVED_PROPERTIES = ("name", "scenario", "origin", "n_waypoints", "altitude_reference", "warning")
+
+
+def _check_export_options(stem: Any, cruise_speed: Any, properties: Any) -> None:
+    """A ``ValueError`` for a stem that is empty or a path (the files would land outside
+    ``out_dir``, or hidden), a cruise speed that is not a positive finite number (a NaN makes
+    the .plan invalid JSON), or properties that would overwrite the exporter's own."""
+    if not isinstance(stem, str) or not stem or stem in (".", "..") or os.sep in stem or "/" in stem:
+        raise ValueError(f"stem: must be a plain file name (no folder), got {stem!r}")
+    if cruise_speed is not None and (isinstance(cruise_speed, bool)
+                                     or not isinstance(cruise_speed, (int, float, np.number))
+                                     or not 0 < float(cruise_speed) < math.inf):
+        raise ValueError(f"cruise_speed: must be a finite speed > 0 (m/s), got {cruise_speed!r}")
+    clash = sorted(set(properties or {}) & set(RESERVED_PROPERTIES))
+    if clash:
+        raise ValueError(f"properties: {clash} are the exporter's own; name them otherwise")
+
+
 def export(
     path_xyz: Any,
     scenario: Any,
@@ -547,13 +567,21 @@ def export(
     """
     from uavjax.problem import certify  # the user's side sits above the model
 
-    formats = list(dict.fromkeys(  # any case, each once, in the order given
-        f.strip().lower() for f in ([formats] if isinstance(formats, str) else formats)))
+    if isinstance(formats, str):
+        formats = [formats]
+    if not isinstance(formats, Iterable) or not all(isinstance(f, str) for f in formats):
+        raise ValueError(f"formats: must be names from {', '.join(FORMATS)}, got {formats!r}")
+    formats = list(dict.fromkeys(f.strip().lower() for f in formats))  # any case, each once, in order
+    if not formats:
+        raise ValueError(f"formats: no export format given; choose from {', '.join(FORMATS)}")
     bad = [f for f in formats if f not in FORMATS]
-    if bad or not formats:
+    if bad:
         raise ValueError(f"unknown export format(s) {bad}; choose from {', '.join(FORMATS)}")
+    _check_export_options(stem, cruise_speed, properties)
     p = _path_array(path_xyz)
-    cert = certify(np.asarray(p, np.float32), scenario)
+    # The very array the files get: a float32 copy certified near 250 km from the origin
+    # moved a path 1.3 cm into a zone past the check.
+    cert = certify(p, scenario)
     warning = None
     if not bool(np.asarray(cert.certified)):
         reason = f"path is not certified for scenario {scenario.name!r}: {_describe(cert)}"
