@@ -100,6 +100,14 @@ def test_knee_hand_case():
     assert int(knee(G, jnp.ones(3, bool))) == 0
 
 
+def test_knee_leaves_out_members_with_non_finite_objectives():
+    # [nan, 0.1] was chosen: its NaN made f1's range non-finite, f1 dropped out for all, and
+    # it won on f2 alone. The knee of the others is member 2 (sums 1, 0.57, 1).
+    for bad in (np.nan, np.inf, -np.inf):
+        F = jnp.array([[bad, 0.1], [0.1, 0.9], [0.2, 0.5], [0.9, 0.2]])
+        assert int(knee(F, jnp.ones(4, bool))) == int(knee(F[1:], jnp.ones(3, bool))) + 1 == 2
+
+
 def test_knee_on_an_empty_mask_is_index_zero_whatever_the_objectives():
     # Member 4 would be the knee of the whole set, and the others carry inf and NaN: with
     # nothing selected, the documented answer is 0, a valid index, jitted or not and per row

@@ -121,8 +121,11 @@ def knee(F: jax.Array, mask: jax.Array) -> jax.Array:
     """Knee point of Formula 21 (Shen et al. 2021): among the members with ``mask`` (the feasible
     non-dominated set), the index minimising ``sum_m (f_m - min_m) / (max_m - min_m)`` with
     min and max over that set; an objective of zero range contributes 0. Ties: lowest index.
+    Members with a NaN or infinite objective are left out of the set (one such member made
+    that objective's range non-finite, so the others lost it, and could itself be chosen).
     Returns 0 when ``mask`` is empty (check ``mask.any()``)."""
     F = jnp.asarray(F)
+    mask = jnp.asarray(mask, bool) & jnp.all(jnp.isfinite(F), axis=1)
     lo = jnp.min(jnp.where(mask[:, None], F, jnp.inf), axis=0)
     hi = jnp.max(jnp.where(mask[:, None], F, -jnp.inf), axis=0)
     rng = hi - lo
