@@ -119,3 +119,24 @@ def test_knee_on_an_empty_mask_is_index_zero_whatever_the_objectives():
     assert int(jax.jit(knee)(F, empty)) == 0
     rows = jax.vmap(knee)(jnp.stack([F, F[::-1]]), jnp.stack([empty, jnp.ones(5, bool).at[2:].set(False)]))
     assert rows.tolist() == [0, 0]  # the second row's set is {F[4], F[3]} reversed: (1, 1) first
+
+
+def test_metric_arguments_of_the_wrong_shape_are_one_clear_error():
+    # JAX's broadcasting messages ("lt got incompatible shapes") or an IndexError before.
+    from uavjax.metrics import hypervolume
+
+    F = jnp.array([[0.1, 0.9], [0.5, 0.5], [0.9, 0.1]])
+    for call, what in (
+        (lambda: hypervolume(F, jnp.ones(3)), r"hypervolume: ref must hold M = 2 values, got shape \(3,\)"),
+        (lambda: hypervolume(F, jnp.ones(2), jnp.ones(2, bool)), r"hypervolume: mask must be \(3,\) booleans"),
+        (lambda: hypervolume(F, jnp.ones(2), jnp.ones(3)), r"mask must be \(3,\) booleans, got shape \(3,\) of float32"),
+        (lambda: hypervolume(F[:, 0], jnp.ones(2)), r"hypervolume: F must be \(N, M\)"),
+        (lambda: igd(F, jnp.zeros((0, 2))), r"igd: front must be \(K, 2\) with K >= 1, got shape \(0, 2\)"),
+        (lambda: igd(F, jnp.zeros((4, 3))), r"igd: front must be \(K, 2\)"),
+        (lambda: knee(F, jnp.ones(4, bool)), r"knee: mask must be \(3,\) booleans"),
+    ):
+        with pytest.raises(ValueError, match=what):
+            call()
+    # no member at all: IGD inf, as with none masked in; the knee 0, as documented
+    assert float(igd(jnp.zeros((0, 2)), F)) == np.inf
+    assert int(knee(jnp.zeros((0, 2)), jnp.zeros(0, bool))) == 0

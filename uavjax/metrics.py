@@ -10,9 +10,23 @@ import jax
 import jax.numpy as jnp
 
 
+def _check(fn: str, F, mask=None, ref=None) -> None:
+    """A ``ValueError`` naming ``fn`` and the argument whose static shape or type does not fit
+    ``F (N, M)``: ``ref (M,)``, ``mask (N,)`` of booleans (JAX's broadcasting messages, or a
+    silent broadcast, otherwise)."""
+    if F.ndim != 2:
+        raise ValueError(f"{fn}: F must be (N, M), one row per member, got shape {F.shape}")
+    if ref is not None and jnp.shape(ref) != F.shape[1:]:
+        raise ValueError(f"{fn}: ref must hold M = {F.shape[1]} values, got shape {jnp.shape(ref)}")
+    if mask is not None and (jnp.shape(mask) != F.shape[:1] or jnp.asarray(mask).dtype != bool):
+        raise ValueError(f"{fn}: mask must be ({F.shape[0]},) booleans, got shape "
+                         f"{jnp.shape(mask)} of {jnp.asarray(mask).dtype}")
+
+
 def _clip_to_ref(F, ref, mask):
     """Rows that do not strictly dominate ``ref`` (or are masked out) are moved onto ``ref``,
     where they add no volume."""
+    _check("hypervolume", F, mask, ref)
     keep = jnp.all(F < ref[None, :], axis=1)
     if mask is not None:
         keep = keep & mask
@@ -69,6 +83,7 @@ def hypervolume(F: jax.Array, ref: jax.Array, mask: jax.Array | None = None) -> 
     """Exact hypervolume for any ``M >= 2`` (``hv2d``, ``hv3d``, and the same slicing
     recursion beyond; cost ``O(N^(M-1) log N)``, so keep ``M`` small)."""
     F = jnp.asarray(F)
+    _check("hypervolume", F, mask, ref)
     M = F.shape[1]
     if M == 1:
         ref = jnp.asarray(ref, F.dtype)
@@ -111,6 +126,11 @@ def igd(F: jax.Array, front: jax.Array, mask: jax.Array | None = None) -> jax.Ar
     distance to the nearest (masked) member of ``F``. ``inf`` when no member is masked in."""
     F = jnp.asarray(F)
     front = jnp.asarray(front, F.dtype)
+    _check("igd", F, mask)
+    if front.ndim != 2 or front.shape[1] != F.shape[1] or front.shape[0] == 0:
+        raise ValueError(f"igd: front must be (K, {F.shape[1]}) with K >= 1, got shape {front.shape}")
+    if F.shape[0] == 0:  # no member at all: as with none masked in
+        return jnp.asarray(jnp.inf, F.dtype)
     d = jnp.linalg.norm(front[:, None, :] - F[None, :, :], axis=-1)  # (K, N)
     if mask is not None:
         d = jnp.where(mask[None, :], d, jnp.inf)
@@ -125,6 +145,9 @@ def knee(F: jax.Array, mask: jax.Array) -> jax.Array:
     that objective's range non-finite, so the others lost it, and could itself be chosen).
     Returns 0 when ``mask`` is empty (check ``mask.any()``)."""
     F = jnp.asarray(F)
+    _check("knee", F, mask)
+    if F.shape[0] == 0:
+        return jnp.int32(0)
     mask = jnp.asarray(mask, bool) & jnp.all(jnp.isfinite(F), axis=1)
     lo = jnp.min(jnp.where(mask[:, None], F, jnp.inf), axis=0)
     hi = jnp.max(jnp.where(mask[:, None], F, -jnp.inf), axis=0)
