@@ -3,13 +3,16 @@
 from __future__ import annotations
 
 import math
+import re
 
 import jax
 import jax.numpy as jnp
 import numpy as np
 import pytest
 
+import uavjax
 from uavjax import paths, scenarios
+from uavjax.scenarios import ScenarioError
 
 
 def test_names_and_unknown():
@@ -82,3 +85,37 @@ def test_to_path_roundtrip_and_bounds():
     # Works under jit and vmap.
     pj = jax.jit(jax.vmap(lambda v: paths.to_path(v, s)))(x[0])
     np.testing.assert_array_equal(np.asarray(pj), np.asarray(p[0]))
+
+
+@pytest.mark.parametrize("change, field", [
+    (dict(h_min=-1.0), "h_min: must be >= 0"),
+    (dict(theta_max=-0.2), "theta_max: must lie strictly between 0 and pi"),
+    (dict(theta_max=12.6), "theta_max: must lie strictly between 0 and pi"),
+    (dict(l_max=-1.0), "l_max: must be > l_min"),
+    (dict(l_min=50.0, l_max=40.0), "l_max: must be > l_min = 50"),
+    (dict(n_waypoints=2), "n_waypoints: must be an integer >= 3"),
+    (dict(n_samples_safe=0), "n_samples_safe: must be an integer >= 1"),
+    (dict(units="ft"), "units: must be one of km, m"),
+    (dict(zones_r=None), "zones_r: radius -1 of zone 0 is negative"),
+    (dict(lower=None), "upper: must exceed lower on x and y"),
+    (dict(start=None), "start: "),
+])
+def test_check_refuses_limits_the_model_would_misread(change, field):
+    # Built in code, these passed: with h_min = -1 or l_max = -1 the safe model called paths
+    # feasible that certify refused; with no safe samples it called a path through a peak
+    # feasible, and optimize failed deep inside on an empty reduction.
+    sc = scenarios.get("scenario3", "safe")
+    if "zones_r" in change:
+        change = dict(zones_r=np.asarray(sc.zones_r).copy())
+        change["zones_r"][0] = -1.0
+    if "lower" in change:
+        change = dict(lower=np.asarray(sc.upper).copy())
+    if "start" in change:
+        change = dict(start=np.asarray(sc.upper) + 5.0)
+    bad = sc.replace(**change)
+    with pytest.raises(ScenarioError, match=re.escape(f"scenario {sc.name!r}: {field}")) as e:
+        scenarios.check(bad)
+    assert "\n" not in str(e.value)
+    with pytest.raises(ScenarioError):
+        uavjax.optimize(bad, runs=1, generations=1, pop_size=4)
+    assert scenarios.check(sc) is sc

@@ -21,6 +21,7 @@ from uavjax.geo import cut
 from uavjax.geo.frame import ORIGIN_LAT_LIMIT
 from uavjax.scenarios import (
     CONSTRAINT_MODELS,
+    UNITS,
     Scenario,
     ScenarioError,
     covering_circles,
@@ -55,7 +56,6 @@ MAX_SAMPLES = 10_000
 #: Longest value quoted in a message.
 _QUOTE = 60
 
-_UNITS = ("km", "m")
 _KEYS = {
     "": {"name", "constraint_model", "literal_g3", "units", "origin", "path", "bounds",
          "limits", "terrain", "zones", "crs", "zones_file"},
@@ -435,7 +435,7 @@ def _read_header(f: _File, doc: dict, p: Path) -> dict:
         "name": _nonempty(f, f.string(doc.get("name", p.stem), "name")),
         "constraint_model": f.string(doc.get("constraint_model", "safe"), "constraint_model", CONSTRAINT_MODELS),
         "literal_g3": f.boolean(doc.get("literal_g3", False), "literal_g3"),
-        "units": f.string(doc.get("units", "km"), "units", _UNITS),
+        "units": f.string(doc.get("units", "km"), "units", UNITS),
         "origin": None,
     }
     if "origin" in doc:

@@ -379,6 +379,7 @@ def check(scenario: Scenario) -> Scenario:
     if not 0 < alpha < math.pi / 2:
         raise ScenarioError(f"scenario {scenario.name!r}: alpha_max: must lie strictly between 0 and "
                             f"pi/2 radians (90 deg), got {alpha:.9g}")
+    _check_limits(scenario)
     why = separation_problem(scenario.start, scenario.end, scenario.lower, scenario.upper)
     if why:
         raise ScenarioError(f"scenario {scenario.name!r}: end: {why}")
@@ -387,6 +388,46 @@ def check(scenario: Scenario) -> Scenario:
         if why:
             raise ScenarioError(f"scenario {scenario.name!r}: bounds: {why}")
     return scenario
+
+
+def _check_limits(scenario: Scenario) -> None:
+    """The limits, counts, zones and box a scenario built in code must respect, each as the
+    scenario files check it: under other values the safe model called paths feasible that
+    ``certify`` refused (``h_min < 0``, ``l_max < 0``), or evaluated with no samples at all."""
+    def fail(field: str, what: str) -> None:
+        raise ScenarioError(f"scenario {scenario.name!r}: {field}: {what}")
+
+    f = {k: float(np.asarray(getattr(scenario, k), np.float64))
+         for k in ("h_min", "theta_max", "l_min", "l_max")}
+    if f["h_min"] < 0:
+        fail("h_min", f"must be >= 0, got {f['h_min']:g}")
+    if not 0 < f["theta_max"] < math.pi:
+        fail("theta_max", f"must lie strictly between 0 and pi radians (180 deg), got {f['theta_max']:.9g}")
+    if not f["l_max"] > f["l_min"]:
+        fail("l_max", f"must be > l_min = {f['l_min']:g}, got {f['l_max']:g}")
+    if not (isinstance(scenario.n_waypoints, (int, np.integer)) and scenario.n_waypoints >= 3):
+        fail("n_waypoints", f"must be an integer >= 3 (a start, an end and a free waypoint), got {scenario.n_waypoints!r}")
+    for name in ("n_samples", "n_samples_safe"):
+        n = getattr(scenario, name)
+        if not (isinstance(n, (int, np.integer)) and n >= 1):
+            fail(name, f"must be an integer >= 1, got {n!r}")
+    if scenario.units not in UNITS:
+        fail("units", f"must be one of {', '.join(UNITS)}, got {scenario.units!r}")
+    r = np.asarray(scenario.zones_r, np.float64).reshape(-1)
+    if (r < 0).any():
+        fail("zones_r", f"radius {float(r[np.argmax(r < 0)]):g} of zone {int(np.argmax(r < 0))} is negative")
+    lo, hi = np.asarray(scenario.lower, np.float64), np.asarray(scenario.upper, np.float64)
+    if not (lo[:2] < hi[:2]).all() or not lo[2] <= hi[2]:
+        fail("upper", f"must exceed lower on x and y (and not lie below it on z), got lower "
+                      f"{lo.tolist()}, upper {hi.tolist()}")
+    for key in ("start", "end"):
+        pt = np.asarray(getattr(scenario, key), np.float64)
+        if not ((lo[:2] <= pt[:2]) & (pt[:2] <= hi[:2])).all():
+            fail(key, f"{pt.tolist()} lies outside the box x {lo[0]:g}..{hi[0]:g}, y {lo[1]:g}..{hi[1]:g}")
+
+
+#: The length units a scenario's coordinates may be in (its exports convert them to metres).
+UNITS = ("km", "m")
 
 
 def h1_precision_problem(lower, upper, h_min: float) -> str:
