@@ -260,11 +260,12 @@ def check_paths(paths: Any, scenario: Any, field: str = "paths") -> np.ndarray:
     """``paths`` as a float32 array ``(..., N_w, 3)``; :class:`InputError` on a wrong shape,
     a complex or boolean array, or a NaN / infinite coordinate or one beyond the model's
     1e9 (the kernel clips there; the index of the first is given)."""
+    from uavjax.paths import not_real
     from uavjax.problem import _BIG
 
-    kind = getattr(paths, "dtype", None)  # (a list of complex numbers fails the cast below)
-    if kind is not None and np.dtype(kind).kind in "cb":
-        raise InputError(field, f"must be real numbers, got an array of {np.dtype(kind)}")
+    kind = not_real(paths)
+    if kind:
+        raise InputError(field, f"must be real numbers, got an array of {kind}")
     try:
         a = np.asarray(paths, dtype=np.float64)
     except (TypeError, ValueError) as e:

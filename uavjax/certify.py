@@ -30,6 +30,7 @@ from typing import Any, NamedTuple
 
 import numpy as np
 
+from uavjax.paths import not_real
 from uavjax.scenarios import Scenario
 from uavjax.terrain import AnalyticTerrain, GridTerrain
 from uavjax.terrain_bounds import H1_CURVATURE, height64, peak_curvature, to64
@@ -491,9 +492,9 @@ def certify(paths: Any, scenario: Scenario, tolerance: float | None = None) -> C
 def _as_paths(paths: Any) -> tuple[np.ndarray, tuple]:
     """``paths`` as float64 ``(B, N_w, 3)`` and the batch shape it had; ``ValueError`` on a
     wrong shape or a non-finite coordinate."""
-    kind = getattr(paths, "dtype", None)
-    if kind is not None and np.dtype(kind).kind in "cb":  # a cast would drop or invent values
-        raise ValueError(f"certify: paths must be real numbers, got an array of {np.dtype(kind)}")
+    kind = not_real(paths)
+    if kind:
+        raise ValueError(f"certify: paths must be real numbers, got an array of {kind}")
     p64 = np.asarray(paths, dtype=np.float64)
     if p64.ndim < 2 or p64.shape[-1] != 3 or p64.shape[-2] < 3:
         raise ValueError(f"paths must have shape (..., N_w, 3) with N_w >= 3, got {p64.shape}")

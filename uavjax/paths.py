@@ -13,7 +13,17 @@ import jax.numpy as jnp
 
 from uavjax.scenarios import Scenario
 
-__all__ = ["to_path", "to_decisions", "bounds"]
+__all__ = ["to_path", "to_decisions", "bounds", "not_real"]
+
+
+def not_real(paths) -> str:
+    """The dtype of ``paths`` when it is complex or boolean (a cast to float would drop the
+    imaginary part, or check a 0/1 path), else ``""``. A list of complex numbers fails the
+    cast itself."""
+    import numpy as np
+
+    kind = getattr(paths, "dtype", None)
+    return str(np.dtype(kind)) if kind is not None and np.dtype(kind).kind in "cb" else ""
 
 
 def to_path(decisions: jax.Array, scenario: Scenario) -> jax.Array:
