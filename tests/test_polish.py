@@ -3,6 +3,8 @@ certified; a result that is not feasible is rejected and the input comes back un
 
 from __future__ import annotations
 
+import re
+
 import jax
 import jax.numpy as jnp
 import numpy as np
@@ -108,3 +110,21 @@ def test_cli_polish_reports_whether_the_path_it_hands_out_is_certified(sc1, caps
     assert out.endswith("rejected, original path kept (NOT certified)"), out
     np.testing.assert_array_equal(rep["path"], low)
     assert cli._polish(argparse.Namespace(polish=False), sc1, low) is None
+
+
+@pytest.mark.parametrize("kw, what", [
+    (dict(steps=2.5), "steps must be an integer >= 1, got 2.5"),
+    (dict(steps=0), "steps must be an integer >= 1, got 0"),
+    (dict(lr=float("nan")), "lr must be a finite number > 0, got nan"),
+    (dict(penalty=-1.0), "penalty must be a finite number >= 0, got -1.0"),
+    (dict(dense_samples=0), "dense_samples must be an integer >= 1, got 0"),
+    (dict(path="nan"), "path has NaN or infinite coordinates"),
+])
+def test_bad_polish_arguments_are_one_line_naming_them(sc1, kw, what):
+    # steps=2.5 ran 2 steps; a NaN lr or path came back as certify's message, naming neither.
+    path = np.linspace(np.asarray(sc1.start, float), np.asarray(sc1.end, float), sc1.n_waypoints)
+    if kw.get("path") == "nan":
+        path[3, 1] = np.nan
+        kw = {}
+    with pytest.raises(ValueError, match=re.escape(what)):
+        polish(path, sc1, **kw)
