@@ -764,6 +764,13 @@ def test_api_refuses_nan_paths_and_scenarios():
         api.evaluate(far.astype(complex), s)
     assert np.isfinite(api.evaluate(np.linspace(np.asarray(s.start), np.asarray(s.end),
                                                 s.n_waypoints), s).objectives).all()
+    loop = np.stack([far, far])
+    loop[1, 3, 1] = 1.0
+    loop[1, -1] = loop[1, 0]  # f1 of a closed path came out 0, the best value
+    with pytest.raises(api.InputError, match=r"paths: path \(1,\) ends where it starts: f1"):
+        api.evaluate(np.where(np.abs(loop) > 1e9, 1.0, loop), s)
+    with pytest.raises(api.InputError, match="scenario: must be a Scenario .* got NoneType"):
+        api.evaluate(p, None)
     bad = s.replace(start=s.start.at[0].set(np.nan))
     with pytest.raises(ScenarioError, match="start: must be finite"):
         api.optimize(bad, runs=1, generations=1, pop_size=4)

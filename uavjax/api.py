@@ -252,8 +252,18 @@ def evaluate(paths: Any, scenario: Any):
     """:func:`uavjax.problem.evaluate` of user-given paths ``(..., N_w, 3)``, refusing
     non-finite coordinates and paths whose shape does not match the scenario's ``N_w``."""
     from uavjax import problem as uav_problem
+    from uavjax.scenarios import Scenario
 
-    return uav_problem.evaluate(check_paths(paths, scenario), scenario)
+    if not isinstance(scenario, Scenario):
+        raise InputError("scenario", f"must be a Scenario (uavjax.scenarios.get or load), got "
+                                     f"{type(scenario).__name__}")
+    p = check_paths(paths, scenario)
+    same = np.all(p[..., 0, :] == p[..., -1, :], axis=-1)
+    if np.any(same):  # f1 is the length over the start-end distance: 0/0 came out as 0, the best
+        idx = tuple(int(i) for i in np.argwhere(same)[0])
+        raise InputError("paths", f"path {idx} ends where it starts: f1, its length over the "
+                                  "distance from start to end, is undefined")
+    return uav_problem.evaluate(p, scenario)
 
 
 def check_paths(paths: Any, scenario: Any, field: str = "paths") -> np.ndarray:
