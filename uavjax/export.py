@@ -31,6 +31,7 @@ from typing import Any
 
 import numpy as np
 
+from uavjax.engine.inputs import is_real_number
 from uavjax.provenance import atomic_write_bytes
 
 __all__ = [
@@ -529,9 +530,8 @@ def _check_export_options(stem: Any, cruise_speed: Any, properties: Any) -> None
     the .plan invalid JSON), or properties that would overwrite the exporter's own."""
     if not isinstance(stem, str) or not stem or stem in (".", "..") or os.sep in stem or "/" in stem:
         raise ValueError(f"stem: must be a plain file name (no folder), got {stem!r}")
-    if cruise_speed is not None and (isinstance(cruise_speed, bool)
-                                     or not isinstance(cruise_speed, (int, float, np.number))
-                                     or not 0 < float(cruise_speed) < math.inf):
+    if cruise_speed is not None and not (is_real_number(cruise_speed)
+                                         and 0 < float(cruise_speed) < math.inf):
         raise ValueError(f"cruise_speed: must be a finite speed > 0 (m/s), got {cruise_speed!r}")
     clash = sorted(set(properties or {}) & set(RESERVED_PROPERTIES))
     if clash:

@@ -191,17 +191,16 @@ def polish(
     p = np.asarray(path, np.float32)
     if p.shape != (scenario.n_waypoints, 3):
         raise ValueError(f"path must have shape ({scenario.n_waypoints}, 3), got {p.shape}")
-    from uavjax.engine.inputs import is_integer
+    from uavjax.engine.inputs import is_integer, is_real_number
 
     if not is_integer(steps) or steps < 1:
         raise ValueError(f"steps must be an integer >= 1, got {steps!r}")
     if not is_integer(dense_samples) or dense_samples < 1:
         raise ValueError(f"dense_samples must be an integer >= 1, got {dense_samples!r}")
-    for name, v, least in (("lr", lr, "> 0"), ("penalty", penalty, ">= 0")):
-        ok = (not isinstance(v, bool) and isinstance(v, (int, float, np.number))
-              and np.isfinite(float(v)) and (float(v) > 0 if name == "lr" else float(v) >= 0))
-        if not ok:
-            raise ValueError(f"{name} must be a finite number {least}, got {v!r}")
+    if not (is_real_number(lr) and 0 < float(lr) < np.inf):
+        raise ValueError(f"lr must be a finite number > 0, got {lr!r}")
+    if not (is_real_number(penalty) and 0 <= float(penalty) < np.inf):
+        raise ValueError(f"penalty must be a finite number >= 0, got {penalty!r}")
     if not np.all(np.isfinite(p)):
         raise ValueError("path has NaN or infinite coordinates")
     cand, found, f0, cv0, f1_, cv1 = _scan_jit(

@@ -48,6 +48,11 @@ def is_integer(value: Any) -> bool:
     return isinstance(value, (int, np.integer)) and not isinstance(value, (bool, np.bool_))
 
 
+def is_real_number(value: Any) -> bool:
+    """A Python or NumPy real scalar, not a bool (nor a string, an array or a complex)."""
+    return isinstance(value, (int, float, np.integer, np.floating)) and not isinstance(value, (bool, np.bool_))
+
+
 def check_size(label: str, value: Any, optional: bool = False) -> int | None:
     """``value`` as a Python int (a NumPy integer would not pass through ``json``), or
     :class:`InputError` unless it is an integer of at least ``MIN_SIZES[label]``
