@@ -818,8 +818,11 @@ def figure9_snapshots(summary: dict[str, Any], sweep_hv: np.ndarray | None,
     tc = int(math.ceil(0.6 * G))
     sw = tc if sw < 0 else max(sw, 1)
     prefix_ok, max_diff = True, 0.0
-    for stop in sorted({sw, tc}):
-        res = run_algorithm(alg, stop, R, seed, hv_ref=HV_REF)
+    stops = sorted({sw, tc})
+    for stop in stops:
+        # chunks of the shorter length: both re-runs run one compiled program (the longer one's
+        # last chunk masked), and chunked runs equal one scan bit for bit
+        res = run_algorithm(alg, stop, R, seed, hv_ref=HV_REF, chunk=stops[0])
         snap[stop] = res.decisions[run]
         if sweep_hv is not None:
             a, b = np.asarray(res.history["hv"]), np.asarray(sweep_hv)[:, :stop]

@@ -9,6 +9,7 @@ compiles anew. Subprocesses (the CLI tests, the identity child) read the same ca
 ``UAVJAX_CACHE_DIR``.
 """
 
+import gc
 import os
 import tempfile
 
@@ -66,3 +67,10 @@ _LONGEST_FIRST = (
 def pytest_collection_modifyitems(config, items):
     rank = {name: i for i, name in enumerate(_LONGEST_FIRST)}
     items.sort(key=lambda item: rank.get(item.path.name, len(rank)))
+    # Tracing a program allocates millions of small objects, so Python's cycle collector runs
+    # thousands of times in a worker, each full pass over every module the tests imported
+    # (scipy, pymoo, matplotlib, jax): about 9 s of each worker's time. The imports are kept
+    # for the whole run, so they are moved out of the collector's sight, and it runs less often.
+    gc.collect()
+    gc.freeze()
+    gc.set_threshold(20000, 20, 20)

@@ -12,8 +12,8 @@ identity there alone. So one subprocess, with ``XLA_FLAGS`` holding only
 ``--xla_force_host_platform_device_count=4`` (the default optimisation level, four CPU
 devices) and ``JAX_PLATFORMS=cpu``, runs every side of every comparison: both sides on the
 same platform, in the same process. Two tiny configurations keep the default level's slower
-compiles to five programs: NSGA-II on CONSTR (population 8, 6 generations, 6 runs, padded to 8
-over the 4 devices when sharded: one scan, chunks of one generation, sharded chunks) and ANSGA-III-PPS
+compiles to four programs: NSGA-II on CONSTR (population 8, 6 generations, 6 runs, padded to 8
+over the 4 devices when sharded: one scan, and sharded calls of one generation each) and ANSGA-III-PPS
 on scenario 1 as the CLI runs it (population 8, 6 generations, 6 runs, unsharded: one scan,
 chunked). Each chunked program runs both the interrupted sweep and its resume. NSGA-II is
 interrupted from its progress callback while sharded (so a program with a host callback is
@@ -67,8 +67,6 @@ _CHILD = textwrap.dedent("""
                     **{f"{tag}/hist_{k}": v for k, v in r.history.items()}})
 
     keep("one", run_algorithm(alg, gens, runs=6, seed=0, shard=False))
-    # calls of one generation each: XLA inlines a loop of one trip, so the runner runs two
-    keep("chunk1", run_algorithm(alg, gens, runs=6, seed=0, shard=False, chunk=1))
 
     class Stop(Exception):
         pass
@@ -80,22 +78,23 @@ _CHILD = textwrap.dedent("""
     def quiet(done, total):  # with progress too, the resume reuses the interrupted program
         pass
 
-    # Sharded over the 4 devices, in chunks of 4: interrupted from the progress callback in
-    # the first chunk, which a sharded sweep finishes and saves before the error reaches the
-    # caller as itself (a device stopping alone would hang the others' collectives until XLA
-    # aborts the process); resumed from that checkpoint and finished by a masked chunk that
-    # runs past the end. Equal to one unsharded scan, this is "chunked = one scan",
-    # "resumed = uninterrupted" and "sharded = unsharded" at once (a separate chunked run
-    # would cost one more compile).
+    # Sharded over the 4 devices, in calls of one generation (XLA inlines a loop of one trip,
+    # so the runner runs two, the second masked): interrupted from the progress callback,
+    # which a sharded sweep lets finish its call and save before the error reaches the caller
+    # as itself (a device stopping alone would hang the others' collectives until XLA aborts
+    # the process), then resumed from that checkpoint. Equal to one unsharded scan, this is
+    # "chunked = one scan", "resumed = uninterrupted" and "sharded = unsharded" at once (each
+    # apart would cost one more compile; the UAV sweep below checks a last chunk that runs
+    # past the end).
     try:
-        run_algorithm(alg, gens, runs=6, seed=0, chunk=4, checkpoint_dir=sys.argv[3],
+        run_algorithm(alg, gens, runs=6, seed=0, chunk=1, checkpoint_dir=sys.argv[3],
                       progress=boom)
         raise SystemExit("the interrupted run was not interrupted")
     except Stop:
         pass
     with np.load(sys.argv[3] + "/checkpoint.npz") as saved:
-        assert json.loads(bytes(saved["meta"]).decode())["t"] == 4
-    keep("resumed", run_algorithm(alg, gens, runs=6, seed=0, chunk=4, checkpoint_dir=sys.argv[3],
+        assert json.loads(bytes(saved["meta"]).decode())["t"] == 2
+    keep("resumed", run_algorithm(alg, gens, runs=6, seed=0, chunk=1, checkpoint_dir=sys.argv[3],
                                   resume=True, progress=quiet))
 
     # The UAV algorithm as the CLI builds it (optimize's problem, seeded initial population,
@@ -168,8 +167,7 @@ def test_sweep_was_sharded_and_padded(child):
     assert all(v.shape[0] == 6 for v in arrays.values())
 
 
-@pytest.mark.parametrize("one,other", [("one", "resumed"), ("one", "chunk1"),
-                                       ("uav_one", "uav_resumed")])
+@pytest.mark.parametrize("one,other", [("one", "resumed"), ("uav_one", "uav_resumed")])
 def test_identical_to_one_scan(child, one, other):
     _, arrays = child
     _assert_identical(arrays, one, other)
