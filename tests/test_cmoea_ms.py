@@ -121,7 +121,7 @@ def test_spea2_fitness_matches_platemo(seed):
     obj[3] = obj[7]
     cv = np.where(rng.random(25) < 0.5, 0.0, np.round(rng.random(25), 1)).astype(np.float32)
     for c in (None, cv):
-        got = cm.spea2_fitness(jnp.asarray(obj), None if c is None else jnp.asarray(c))
+        got = jax.jit(cm.spea2_fitness)(jnp.asarray(obj), None if c is None else jnp.asarray(c))
         np.testing.assert_allclose(np.asarray(got), np_calfitness(obj.astype(np.float64), c), rtol=1e-5)
 
 
@@ -142,7 +142,8 @@ def test_environmental_selection_matches_platemo(case):
     want = np_envsel(fit, F.astype(np.float64), n)
     n_nd = int((fit < 1).sum())
     assert {"few": n_nd < n, "many": n_nd > n, "exact": n_nd == n}[case]  # the case is what it says
-    got = cm.environmental_selection(jnp.asarray(fit, jnp.float32), jnp.asarray(F), n)
+    got = jax.jit(cm.environmental_selection, static_argnums=2)(jnp.asarray(fit, jnp.float32),
+                                                               jnp.asarray(F), n)
     np.testing.assert_array_equal(np.sort(np.asarray(got)), want)
 
 
@@ -338,7 +339,7 @@ def test_variation_hook_receives_context():
         return pop.x[::-1]  # copies: the population can only keep its own members
 
     alg = cm.make_cmoea_ms(prob, 8, 10, variation=variation)
-    s0 = alg.init(jax.random.PRNGKey(0))
+    s0 = jax.jit(alg.init)(jax.random.PRNGKey(0))
     s1 = jax.jit(alg.step)(s0, jax.random.PRNGKey(1))
     assert seen["set"] == ["fitness", "push", "stage", "t"] and seen["fitness_shape"] == (8,)
     x0 = {tuple(r) for r in np.asarray(s0.pop.x)}

@@ -60,12 +60,16 @@ def test_pps_update_hand_traced():
     np.testing.assert_allclose(np.asarray(s.ideal_hist[1]), [1.05, 1.0], rtol=1e-6)
 
 
+# One compiled program per setting, not one per operation of each call.
+_update = jax.jit(pps_update, static_argnums=3)
+
+
 def test_rate_uses_oldest_record_and_nadir():
     # The nadir moving alone keeps the search in push; the rate compares T with T - l + 1.
     p = PPSParams(generations=100, l=2, delta=0.1)
     s = pps_init(1, p)
     for T, nad in enumerate([10.0, 12.0, 12.5, 12.5], start=1):
-        s = pps_update(s, jnp.array([[1.0], [nad]]), jnp.array([0.3, 0.0]), p)
+        s = _update(s, jnp.array([[1.0], [nad]]), jnp.array([0.3, 0.0]), p)
         r_expected = {1: 1.0, 2: 0.2, 3: 0.5 / 12.0, 4: 0.0}[T]
         np.testing.assert_allclose(float(s.rk), r_expected, rtol=1e-5)
     # switched at T = 3 (r = 0.0417); eps0 = max CV = 0.3
@@ -79,7 +83,7 @@ def test_after_tc_without_switch():
         p = PPSParams(generations=10, tc_ratio=0.5, l=2, pull_after_tc=pull_after_tc)
         s = pps_init(1, p)
         for T in range(1, 8):
-            s = pps_update(s, jnp.array([[2.0**-T], [1.0]]), jnp.array([1.0, 0.0]), p)
+            s = _update(s, jnp.array([[2.0**-T], [1.0]]), jnp.array([1.0, 0.0]), p)
             assert bool(s.push) == (T < 5 or push_end)
             assert float(s.epsilon) == 0.0
 
@@ -87,7 +91,7 @@ def test_after_tc_without_switch():
 def test_rf_counts_cv_below_tolerance():
     # CV = 1e-7 counts as feasible for rf (PlatEMO PPS: cv <= 1e-6): rf = 1 -> the ramp branch.
     p = PPSParams(generations=10, tc_ratio=1.0, l=1, delta=10.0)
-    s = pps_update(pps_init(1, p), jnp.array([[1.0], [2.0]]), jnp.array([1e-7, 1e-7]), p)
+    s = _update(pps_init(1, p), jnp.array([[1.0], [2.0]]), jnp.array([1e-7, 1e-7]), p)
     assert not bool(s.push)
     np.testing.assert_allclose(float(s.epsilon), 1e-7 * (1 - 1 / 10) ** 2, rtol=1e-5)
 
@@ -119,8 +123,9 @@ def test_pps_update_vmaps(n_runs):
     F = jax.random.uniform(jax.random.PRNGKey(0), (n_runs, 5, 2))
     cv = jax.random.uniform(jax.random.PRNGKey(1), (n_runs, 5))
     s0 = jax.vmap(lambda _: pps_init(2, p))(jnp.arange(n_runs))
-    s = jax.vmap(lambda s, f, c: pps_update(s, f, c, p))(s0, F, cv)
+    s = jax.jit(jax.vmap(lambda s, f, c: pps_update(s, f, c, p)))(s0, F, cv)
+    single = jax.jit(lambda f, c: pps_update(pps_init(2, p), f, c, p))
     for r in range(n_runs):
-        one = pps_update(pps_init(2, p), F[r], cv[r], p)
+        one = single(F[r], cv[r])
         for a, b in zip(jax.tree_util.tree_leaves(one), jax.tree_util.tree_leaves(s), strict=True):
             np.testing.assert_array_equal(np.asarray(a), np.asarray(b)[r])

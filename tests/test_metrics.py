@@ -34,8 +34,9 @@ def test_hv2d_hand_case():
     F = jnp.array([[1.0, 3.0], [2.0, 2.0], [3.0, 1.0], [2.5, 2.5], [5.0, 0.0]])
     # (2.5, 2.5) is dominated, (5, 0) lies beyond the reference. Staircase to (4, 4):
     # (2-1)(4-3) + (3-2)(4-2) + (4-3)(4-1) = 6.
-    assert float(hv2d(F, jnp.array([4.0, 4.0]))) == pytest.approx(1 + 2 + 3)
-    assert float(hv2d(F, jnp.array([4.0, 4.0]), jnp.zeros(5, bool))) == 0.0
+    hv = jax.jit(hv2d)  # one program, not one per operation
+    assert float(hv(F, jnp.array([4.0, 4.0]))) == pytest.approx(1 + 2 + 3)
+    assert float(hv(F, jnp.array([4.0, 4.0]), jnp.zeros(5, bool))) == 0.0
 
 
 @pytest.mark.parametrize("seed", range(4))
@@ -60,19 +61,20 @@ def test_hypervolume_dispatch_and_four_objectives():
 
 def test_platemo_hv_hand_cases():
     ref = jnp.array([3.5, 3.5])
+    hv = jax.jit(platemo_hv)  # one program, not one per operation
     # Feasible (1,2), (2,1) and a dominated feasible (2,2); infeasible (0,0) is ignored.
     # fmin = (0,0); f' = f / 3.85; HV to (1,1) = 1 - 2/3.85 (a = 1/3.85, b = 2a:
     # (b - a)(1 - b) + (1 - b)(1 - a) = (1 - b)(1 + b - 2a) = 1 - b).
     F = jnp.array([[1.0, 2.0], [2.0, 1.0], [2.0, 2.0], [0.0, 0.0], [4.0, 0.1]])
     cv = jnp.array([0.0, 0.0, 0.0, 1.0, 0.0])
-    assert float(platemo_hv(F, cv, ref)) == pytest.approx(1 - 2 / 3.85, rel=1e-6)
+    assert float(hv(F, cv, ref)) == pytest.approx(1 - 2 / 3.85, rel=1e-6)
     # (4, 0.1) is dropped (f'_1 > 1) but still counts for fmin; a negative objective moves fmin.
     F = jnp.array([[-1.0, 2.0], [1.0, 0.5]])
     x = np.array([[0.0, 2 / 3.85], [2 / 4.95, 0.5 / 3.85]])
     want = x[1, 0] * (1 - x[0, 1]) + (1 - x[1, 0]) * (1 - x[1, 1])
-    assert float(platemo_hv(F, jnp.zeros(2), ref)) == pytest.approx(want, rel=1e-5)
+    assert float(hv(F, jnp.zeros(2), ref)) == pytest.approx(want, rel=1e-5)
     # Nothing feasible: 0 (the paper's N/A), and no NaN.
-    assert float(platemo_hv(F, jnp.ones(2), ref)) == 0.0
+    assert float(hv(F, jnp.ones(2), ref)) == 0.0
     # Jittable under vmap (the runner logs it per generation).
     batch = jax.jit(jax.vmap(platemo_hv, in_axes=(0, 0, None)))(
         jnp.stack([F, F]), jnp.array([[0.0, 0.0], [1.0, 1.0]]), ref)

@@ -112,13 +112,13 @@ def test_replacement_rule_matches_platemo(pull):
         return 0.5 * (pop.x[::-1] + jnp.array([0.55, 2.5]))
 
     alg = make_pps(prob, n, 50, T=n, neighbour_prob=1.0, nr=n, variation=variation)
-    s = alg.init(jax.random.PRNGKey(3), None)
+    s = jax.jit(alg.init)(jax.random.PRNGKey(3), None)  # one program, not one per operation
     if pull:  # pretend the switch happened; the update then applies Formula 15 to eps = 2
         s = s._replace(handler=s.handler._replace(push=jnp.bool_(False), epsilon=jnp.float32(2.0)))
     s1 = jax.jit(alg.step)(s, jax.random.PRNGKey(4))
     assert bool(s1.handler.push) == (not pull)
     xo = np.asarray(variation(None, s.pop, None))
-    off = prob.evaluate(jnp.asarray(xo))
+    off = jax.jit(prob.evaluate)(jnp.asarray(xo))
     from uavjax.engine.refpoints import das_dennis
 
     W = das_dennis(n, 2)[0]
@@ -190,7 +190,8 @@ def test_archive_update_matches_bruteforce(seed):
     arch_valid = rng.random(n) < 0.7
     mk = lambda s: Population(x=jnp.asarray(x[s]), f=jnp.asarray(F[s]),  # noqa: E731
                               g=jnp.asarray(cv[s, None]), cv=jnp.asarray(cv[s]))
-    arch, valid = archive_update(mk(slice(0, n)), jnp.asarray(arch_valid), mk(slice(n, 2 * n)), cap)
+    arch, valid = jax.jit(archive_update, static_argnums=3)(mk(slice(0, n)), jnp.asarray(arch_valid),
+                                                          mk(slice(n, 2 * n)), cap)
     valid_all = np.concatenate([arch_valid, np.ones(n, bool)])
     expected = _np_archive(x, F, cv, valid_all.copy(), cap)
     got = {tuple(r) for r in np.asarray(arch.x)[np.asarray(valid)]}

@@ -60,17 +60,19 @@ def test_an_infinite_objective_is_a_member_it_cannot_evaluate():
 def test_cmoea_ms_normalises_over_finite_values():
     # One infinite violation made every column maximum infinite, so every finite violation
     # read as 0 (satisfied); now the maximum is the finite ones' and inf counts as NaN does.
-    cv = np.asarray(cmoea_ms.normalised_cv(jnp.asarray([[jnp.inf], [2.0], [1.0], [-1.0]])))
+    normalised_cv = jax.jit(cmoea_ms.normalised_cv)  # one program, not one per operation
+    shift_density = jax.jit(cmoea_ms.shift_density)
+    cv = np.asarray(normalised_cv(jnp.asarray([[jnp.inf], [2.0], [1.0], [-1.0]])))
     np.testing.assert_array_equal(cv, [2.0, 1.0, 0.5, 0.0])
-    marked = cmoea_ms.normalised_cv(jnp.asarray([[0.0], [1.0]]), jnp.asarray([True, False]))
+    marked = normalised_cv(jnp.asarray([[0.0], [1.0]]), jnp.asarray([True, False]))
     np.testing.assert_array_equal(np.asarray(marked), [2.0, 1.0])
     # An infinite objective made every normalised objective NaN. Now the range is the finite
     # members', and the member beyond it (at 2) is no near neighbour of any: their densities
     # are what they are without it.
     f = jnp.asarray([[0.0, 1.0], [0.5, 0.5], [1.0, 0.0], [0.3, 0.9]])
-    d = np.asarray(cmoea_ms.shift_density(jnp.concatenate([f, jnp.asarray([[jnp.inf, 0.2]])])))
+    d = np.asarray(shift_density(jnp.concatenate([f, jnp.asarray([[jnp.inf, 0.2]])])))
     assert np.all(np.isfinite(d))
-    np.testing.assert_array_equal(d[:4], np.asarray(cmoea_ms.shift_density(f)))
+    np.testing.assert_array_equal(d[:4], np.asarray(shift_density(f)))
 
 
 def _undefined_half(bad_g=None, bad_f=None):

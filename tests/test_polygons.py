@@ -151,8 +151,9 @@ def test_boundary_point_lies_on_the_boundary_near_the_waypoint(polys, packed):
     rng = np.random.default_rng(8)
     q = rng.uniform(0, 10, (300, 2)).astype(np.float32)
     k = rng.integers(0, len(polys), 300)
-    bp0 = np.asarray(PG.boundary_point(jax.random.key(0), q, xy, rho, k, spread=0.0))
-    bp = np.asarray(PG.boundary_point(jax.random.key(1), q, xy, rho, k))
+    boundary_point = jax.jit(PG.boundary_point)  # one program, not one per operation
+    bp0 = np.asarray(boundary_point(jax.random.key(0), q, xy, rho, k, spread=0.0))
+    bp = np.asarray(boundary_point(jax.random.key(1), q, xy, rho, k))
     for i in range(300):
         ring = Polygon(polys[k[i]]).exterior
         assert ring.distance(Point(bp[i])) < 1e-4
@@ -162,7 +163,7 @@ def test_boundary_point_lies_on_the_boundary_near_the_waypoint(polys, packed):
     moved = np.linalg.norm(bp - bp0, axis=1)
     assert np.median(moved) > 0.05
     # With a margin the point lies that far outside.
-    out = np.asarray(PG.boundary_point(jax.random.key(1), q, xy, rho, k, margin=0.1))
+    out = np.asarray(boundary_point(jax.random.key(1), q, xy, rho, k, margin=0.1))
     for i in range(0, 300, 7):
         poly = Polygon(polys[k[i]])
         assert not poly.contains(Point(out[i])) or poly.exterior.distance(Point(out[i])) < 1e-4

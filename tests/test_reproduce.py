@@ -321,13 +321,20 @@ def de_case():
 
     problem = UAVProblem(scenarios.get("scenario3"))
     n, nw = 12, problem.scenario.n_waypoints
-    pop = problem.evaluate(problem.sample(jax.random.PRNGKey(3), n), problem.data)
+    # one program, not one per operation
+    pop = jax.jit(lambda k, d: problem.evaluate(problem.sample(k, n), d))(jax.random.PRNGKey(3),
+                                                                         problem.data)
     key = jax.random.PRNGKey(11)
     k1, k2, k3, k4, k5 = jax.random.split(key, 5)
-    ia, ib = operators.tournament(k1, n, pop.cv), operators.tournament(k2, n, pop.cv)
-    child = operators.single_point_crossover(k3, pop.x[ia].reshape(n, nw - 2, 3),
-                                             pop.x[ib].reshape(n, nw - 2, 3)).reshape(n, -1)
-    r = np.asarray(operators.random_indices(k4, n, n, 3))
+
+    @jax.jit
+    def draws(pop):
+        ia, ib = operators.tournament(k1, n, pop.cv), operators.tournament(k2, n, pop.cv)
+        child = operators.single_point_crossover(k3, pop.x[ia].reshape(n, nw - 2, 3),
+                                                 pop.x[ib].reshape(n, nw - 2, 3)).reshape(n, -1)
+        return child, operators.random_indices(k4, n, n, 3)
+
+    child, r = (np.asarray(a) for a in draws(pop))
     ctx = VariationContext(t=0, push=False, data=problem.data)
     return {"problem": problem, "pop": pop, "key": key, "k5": k5, "child": np.asarray(child),
             "r": r, "ctx": ctx, "x": np.asarray(pop.x, np.float64)}
@@ -350,7 +357,7 @@ def test_de_pm_reading_moves_only_drawn_waypoints(de_case):
 
     c, problem = de_case, de_case["problem"]
     F, rate, margin = 0.5, 0.5, 1e-3
-    var = uav._de_variation(problem, F, rate, False, "pm", margin)
+    var = jax.jit(uav._de_variation(problem, F, rate, False, "pm", margin))
     out = np.asarray(var(c["key"], c["pop"], c["ctx"]), np.float64)
     n, nf = c["child"].shape[0], c["child"].shape[1] // 3
     # the preference-point mutation's count: round(N_w P_l) = 10 draws of a free waypoint

@@ -121,7 +121,7 @@ def test_crowding_distance_matches_numpy():
 def test_crowding_hand_case_and_zero_range():
     F = jnp.array([[0.0, 4.0], [1.0, 2.0], [2.0, 1.0], [4.0, 0.0], [3.0, 3.0], [3.0, 3.0]])
     ranks = jnp.array([0, 0, 0, 0, 1, 1])
-    cd = np.asarray(crowding_distance(F, ranks))
+    cd = np.asarray(jax.jit(crowding_distance)(F, ranks))  # one program, not one per operation
     assert np.isinf(cd[0]) and np.isinf(cd[3])
     # member 1: (2 - 0)/4 + (4 - 1)/4; member 2: (4 - 1)/4 + (2 - 0)/4.
     np.testing.assert_allclose(cd[1:3], [1.25, 1.25])

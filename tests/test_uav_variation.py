@@ -424,7 +424,7 @@ def test_member_pick_is_kth_true_of_its_column():
     pool = rng.integers(0, 3, 500)
     j = rng.integers(0, n_w, 500)
     u = rng.random(500).astype(np.float32)
-    got = np.asarray(uv._pick(csum, jnp.asarray(pool), jnp.asarray(j), jnp.asarray(u)))
+    got = np.asarray(jax.jit(uv._pick)(csum, jnp.asarray(pool), jnp.asarray(j), jnp.asarray(u)))
     for i in range(500):
         members = np.flatnonzero(masks[pool[i], :, j[i]])
         if members.size == 0:
