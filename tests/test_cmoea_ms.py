@@ -106,10 +106,10 @@ def test_normalised_cv_and_sde_match_platemo(seed):
     rng = np.random.default_rng(seed)
     G = rng.normal(size=(30, 3)).astype(np.float32)
     G[:, 2] = -1.0  # a constraint nobody violates
-    np.testing.assert_allclose(np.asarray(cm.normalised_cv(jnp.asarray(G))), np_calcv(G), rtol=1e-5, atol=1e-7)
+    np.testing.assert_allclose(np.asarray(jax.jit(cm.normalised_cv)(jnp.asarray(G))), np_calcv(G), rtol=1e-5, atol=1e-7)
     F = rng.random((30, 3)).astype(np.float32)
     F[4] = F[9]  # duplicates: the shifted distance 0 appears twice
-    np.testing.assert_allclose(np.asarray(cm.shift_density(jnp.asarray(F))), np_calsde(F.astype(np.float64)),
+    np.testing.assert_allclose(np.asarray(jax.jit(cm.shift_density)(jnp.asarray(F))), np_calsde(F.astype(np.float64)),
                                rtol=1e-5)
     assert np.asarray(cm.normalised_cv(jnp.zeros((5, 0)))).tolist() == [0.0] * 5
 
@@ -178,11 +178,12 @@ def _truncation_cases():
 @pytest.mark.parametrize("name,F", list(_truncation_cases()), ids=lambda v: v if isinstance(v, str) else "")
 def test_truncation_matches_sortrows(name, F):
     F = jnp.asarray(F, jnp.float32)
-    D = np.asarray(cm.cosine_distance(F), np.float64)
+    D = np.asarray(jax.jit(cm.cosine_distance)(F), np.float64)
     np.fill_diagonal(D, np.inf)
     keep = np.random.default_rng(1).random(F.shape[0]) < 0.9
+    truncation = jax.jit(cm.truncation, static_argnums=2)  # one program per size, not per op
     for n_keep in (5, 17, int(keep.sum()) - 1, int(keep.sum()) + 3):
-        got = np.asarray(cm.truncation(F, jnp.asarray(keep), n_keep))
+        got = np.asarray(truncation(F, jnp.asarray(keep), n_keep))
         np.testing.assert_array_equal(got, np_truncate(D, keep, n_keep), err_msg=f"{name}, keep {n_keep}")
 
 

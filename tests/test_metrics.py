@@ -93,13 +93,14 @@ def test_igd_hand_case():
 def test_knee_hand_case():
     F = jnp.array([[0.0, 10.0], [4.0, 4.0], [10.0, 0.0], [5.0, 5.0], [0.0, 0.0]])
     mask = jnp.array([True, True, True, True, False])  # (0, 0) is not in the set
+    knee_j = jax.jit(knee)  # one program, not one per operation
     # Normalised sums: 1, 0.8, 1, 1 -> member 1.
-    assert int(knee(F, mask)) == 1
+    assert int(knee_j(F, mask)) == 1
     # Without member 1 the sums tie at 1: the lowest index wins.
-    assert int(knee(F, mask.at[1].set(False))) == 0
+    assert int(knee_j(F, mask.at[1].set(False))) == 0
     # A zero-range objective contributes 0 (no NaN).
     G = jnp.array([[1.0, 2.0], [3.0, 2.0], [2.0, 2.0]])
-    assert int(knee(G, jnp.ones(3, bool))) == 0
+    assert int(knee_j(G, jnp.ones(3, bool))) == 0
 
 
 def test_knee_leaves_out_members_with_non_finite_objectives():

@@ -382,16 +382,19 @@ def test_de_pm_reading_moves_only_drawn_waypoints(de_case):
 
 
 def test_de_vector_reading_sets_formula16_altitude_where_de_moved(de_case):
+    import jax
+
     from uavjax.algorithms import uav
     from uavjax.engine import operators
 
     c, problem = de_case, de_case["problem"]
-    var = uav._de_variation(problem, 0.5, 0.5, False, "vector", 1e-3)
+    var = jax.jit(uav._de_variation(problem, 0.5, 0.5, False, "vector", 1e-3))
     out = np.asarray(var(c["key"], c["pop"], c["ctx"]), np.float64)
     x = c["pop"].x
     r = c["r"]
-    u = np.asarray(operators.de_rand_1(c["k5"], c["child"], x[r[:, 0]], x[r[:, 1]], x[r[:, 2]],
-                                       problem.lower, problem.upper, F=0.5, CR=0.5), np.float64)
+    de = jax.jit(operators.de_rand_1, static_argnames=("F", "CR"))  # one program, not per op
+    u = np.asarray(de(c["k5"], c["child"], x[r[:, 0]], x[r[:, 1]], x[r[:, 2]],
+                      problem.lower, problem.upper, F=0.5, CR=0.5), np.float64)
     n, nf = u.shape[0], u.shape[1] // 3
     u, child, got = u.reshape(n, nf, 3), c["child"].reshape(n, nf, 3), out.reshape(n, nf, 3)
     moved = np.any(u != child, axis=-1)
@@ -401,7 +404,7 @@ def test_de_vector_reading_sets_formula16_altitude_where_de_moved(de_case):
     z = _formula16_z(got[moved][:, :2], problem.scenario, 1e-3)
     np.testing.assert_allclose(got[moved][:, 2], z, atol=1e-4)
     # and the first reading is DE/rand/1 with binomial crossover, nothing after it
-    first = uav._de_variation(problem, 0.5, 0.5, False)
+    first = jax.jit(uav._de_variation(problem, 0.5, 0.5, False))
     np.testing.assert_array_equal(np.asarray(first(c["key"], c["pop"], c["ctx"])),
                                   u.reshape(n, -1).astype(np.float32))
 
