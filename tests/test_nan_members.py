@@ -32,7 +32,7 @@ def _nan_constraint(x):
 def test_evaluate_marks_nan_members_infeasible_and_worst():
     for fn in (_nan_objective, _nan_constraint):
         p = uavjax.Problem(fn, [0.0], [1.0])
-        pop = p.evaluate(jnp.asarray([[0.2], [0.7]], jnp.float32))
+        pop = jax.jit(p.evaluate)(jnp.asarray([[0.2], [0.7]], jnp.float32))
         assert np.asarray(pop.cv).tolist() == [0.0, np.inf]
 
 

@@ -80,7 +80,7 @@ def test_associate_matches_numpy_and_skips_invalid():
     valid = np.ones(len(Z), bool)
     valid[[0, 4, 7]] = False
     Zf = Z.astype(np.float32)
-    idx, d = associate(Fn, Zf, valid)
+    idx, d = jax.jit(associate)(Fn, Zf, valid)  # one program, not one per operation
     D = ref.perp_dist(Fn.astype(np.float64), Z)
     D[:, ~valid] = np.inf
     np.testing.assert_array_equal(np.asarray(idx), D.argmin(axis=1))
