@@ -53,10 +53,11 @@ def test_hypervolume_dispatch_and_four_objectives():
     rng = np.random.default_rng(5)
     F = rng.random((8, 4)).astype(np.float32)
     ref = np.ones(4)
-    got = float(jax.jit(hypervolume)(F, jnp.asarray(ref, jnp.float32)))
+    hv = jax.jit(hypervolume)
+    got = float(hv(F, jnp.asarray(ref, jnp.float32)))
     assert got == pytest.approx(_moocore_hv(F, ref), rel=1e-5)
     F2 = rng.random((10, 2)).astype(np.float32)
-    assert float(jax.jit(hypervolume)(F2, jnp.ones(2))) == pytest.approx(_moocore_hv(F2, np.ones(2)), rel=1e-5)
+    assert float(hv(F2, jnp.ones(2))) == pytest.approx(_moocore_hv(F2, np.ones(2)), rel=1e-5)
 
 
 def test_platemo_hv_hand_cases():

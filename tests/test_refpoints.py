@@ -49,7 +49,7 @@ def test_das_dennis_lattice():
 def test_normalise_hand_case():
     F = jnp.array([[1.0, 3.0], [2.0, 2.0], [3.0, 1.0], [9.0, 9.0]])
     mask = jnp.array([True, True, True, False])  # the (9, 9) row must not set the intercepts
-    Fn = np.asarray(jax.jit(normalise)(F, mask, jnp.array([1.0, 1.0])))  # one program
+    Fn = np.asarray(_normalise(F, mask, jnp.array([1.0, 1.0])))
     np.testing.assert_allclose(Fn[:3], [[0, 1], [0.5, 0.5], [1, 0]], atol=1e-6)
     np.testing.assert_allclose(Fn[3], [4.0, 4.0], atol=1e-5)
 

@@ -336,7 +336,7 @@ def de_case():
 
     child, r = (np.asarray(a) for a in draws(pop))
     ctx = VariationContext(t=0, push=False, data=problem.data)
-    return {"problem": problem, "pop": pop, "key": key, "k5": k5, "child": np.asarray(child),
+    return {"problem": problem, "pop": pop, "key": key, "k5": k5, "child": child,
             "r": r, "ctx": ctx, "x": np.asarray(pop.x, np.float64)}
 
 
