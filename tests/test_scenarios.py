@@ -95,6 +95,7 @@ def test_to_path_roundtrip_and_bounds():
     (dict(l_min=50.0, l_max=40.0), "l_max: must be > l_min = 50"),
     (dict(n_waypoints=2), "n_waypoints: must be an integer >= 3"),
     (dict(n_samples_safe=0), "n_samples_safe: must be an integer >= 1"),
+    (dict(n_samples=True), "n_samples: must be an integer >= 1"),  # True is an int to Python
     (dict(units="ft"), "units: must be one of km, m"),
     (dict(zones_r=None), "zones_r: radius -1 of zone 0 is negative"),
     (dict(lower=None), "upper: must exceed lower on x and y"),

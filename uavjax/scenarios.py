@@ -394,6 +394,8 @@ def _check_limits(scenario: Scenario) -> None:
     """The limits, counts, zones and box a scenario built in code must respect, each as the
     scenario files check it: under other values the safe model called paths feasible that
     ``certify`` refused (``h_min < 0``, ``l_max < 0``), or evaluated with no samples at all."""
+    from uavjax.engine.inputs import is_integer
+
     def fail(field: str, what: str) -> None:
         raise ScenarioError(f"scenario {scenario.name!r}: {field}: {what}")
 
@@ -405,11 +407,11 @@ def _check_limits(scenario: Scenario) -> None:
         fail("theta_max", f"must lie strictly between 0 and pi radians (180 deg), got {f['theta_max']:.9g}")
     if not f["l_max"] > f["l_min"]:
         fail("l_max", f"must be > l_min = {f['l_min']:g}, got {f['l_max']:g}")
-    if not (isinstance(scenario.n_waypoints, (int, np.integer)) and scenario.n_waypoints >= 3):
+    if not (is_integer(scenario.n_waypoints) and scenario.n_waypoints >= 3):
         fail("n_waypoints", f"must be an integer >= 3 (a start, an end and a free waypoint), got {scenario.n_waypoints!r}")
     for name in ("n_samples", "n_samples_safe"):
         n = getattr(scenario, name)
-        if not (isinstance(n, (int, np.integer)) and n >= 1):
+        if not (is_integer(n) and n >= 1):
             fail(name, f"must be an integer >= 1, got {n!r}")
     if scenario.units not in UNITS:
         fail("units", f"must be one of {', '.join(UNITS)}, got {scenario.units!r}")
